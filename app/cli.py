@@ -1,0 +1,260 @@
+"""The ``omnituner`` command line.
+
+Every error a user can cause is one line on stderr naming what is wrong, and exit
+status 2; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from sim.errors import OmnitunerError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="robopersia-2005",
+                   help="built-in preset name or preset file (default: robopersia-2005)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one field, e.g. controller.position.kp=60 (repeatable)")
+
+
+def _config(args: argparse.Namespace):
+    from sim.presets import load_preset
+
+    return load_preset(args.preset, args.overrides)
+
+
+def _dump(obj: Any) -> str:
+    return json.dumps(obj, allow_nan=False)
+
+
+def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}g}{unit}"
+
+
+# --- kinematics ----------------------------------------------------------------------
+
+
+def cmd_kinematics(args: argparse.Namespace) -> int:
+    from sim import kinematics as k
+
+    config = _config(args)
+    r = config.robot
+    P = k.p_hat(r.wheel_angles_deg, r.L, args.theta)
+    Bp = k.b_pinv(r.wheel_angles_deg, r.L, args.theta)
+    cond = k.condition_number(r.wheel_angles_deg)
+    if args.json:
+        print(_dump({"P": P.tolist(), "B_pinv": Bp.tolist(), "condition_number": cond}))
+        return 0
+    angles = ", ".join(f"{a:g}" for a in r.wheel_angles_deg)
+    print(f"wheels at {angles} deg, L = {r.L:g} m, theta = {args.theta:g} rad")
+    print("P(theta), wheel speeds v = P q_dot (eq. 17):")
+    for row in P:
+        print("  " + "  ".join(f"{v:+.5f}" for v in row))
+    print("B+ = pinv(P^T), wheel forces from (Fx, Fy, tau):")
+    for row in Bp:
+        print("  " + "  ".join(f"{v:+.5f}" for v in row))
+    print(f"condition number (unit-free): {cond:.4g}")
+    return 0
+
+
+# --- simulate ------------------------------------------------------------------------
+
+
+def _parse_voltages(text: str) -> list[float]:
+    try:
+        values = [float(p) for p in text.split(",") if p.strip()]
+    except ValueError:
+        raise OmnitunerError(f"--voltages must be comma-separated numbers (got {text!r})") from None
+    if not values:
+        raise OmnitunerError("--voltages needs one value per wheel, e.g. --voltages 6,-6,0")
+    return values
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from sim import simulate
+
+    config = _config(args)
+    voltages = None
+    if args.open_loop:
+        if args.voltages is None:
+            raise OmnitunerError("--open-loop needs --voltages U1,U2,... (one per wheel)")
+        voltages = _parse_voltages(args.voltages)
+    elif args.voltages is not None:
+        raise OmnitunerError("--voltages only applies with --open-loop")
+    result = simulate(config, voltages)
+    if args.json:
+        out = result.to_dict()
+        out["model"] = config.plant.model
+        print(_dump(out))
+        return 0
+    p = result.pose[-1]
+    kind = "open loop" if args.open_loop else "closed loop"
+    print(f"{kind}, plant {config.plant.model}, {config.step.duration:g} s at "
+          f"{config.controller.rate_hz:g} Hz, mapping {config.controller.mapping}")
+    print(f"start  {_pose(config.step.start)}")
+    print(f"target {_pose(config.step.target)}")
+    print(f"final  {_pose(p)}")
+    if not args.open_loop:
+        print(f"{'axis':6} {'rise':>8} {'settle':>8} {'overshoot':>10} {'peak':>9} "
+              f"{'ss error':>10} {'coupling':>9}  status")
+        for axis, m in result.metrics.items():
+            unit = "rad" if axis == "theta" else "m"
+            print(f"{axis:6} {_fmt(m.rise_time, ' s'):>8} {_fmt(m.settling_time, ' s'):>8} "
+                  f"{_fmt(m.overshoot_pct, ' %'):>10} {_fmt(m.peak, ' ' + unit):>9} "
+                  f"{_fmt(m.steady_state_error, ' ' + unit):>10} "
+                  f"{_fmt(m.coupling, ' ' + unit):>9}  {m.status}")
+        print("stable" if result.stable else "UNSTABLE")
+    return 0
+
+
+def _pose(p: Sequence[float]) -> str:
+    return f"x {p[0]:+.4f} m  y {p[1]:+.4f} m  theta {p[2]:+.4f} rad"
+
+
+# --- runout --------------------------------------------------------------------------
+
+
+def _parse_rollers(text: str) -> list[int]:
+    try:
+        if "-" in text.strip()[1:]:
+            lo, hi = text.split("-", 1)
+            a, b = int(lo), int(hi)
+            if a > b:
+                raise ValueError
+            return list(range(a, b + 1))
+        return [int(text)]
+    except ValueError:
+        raise OmnitunerError(
+            f"--rollers must be a count like 22 or a range like 8-30 (got {text!r})") from None
+
+
+def cmd_runout(args: argparse.Namespace) -> int:
+    from sim import runout as ro
+
+    counts = _parse_rollers(args.rollers)
+    for n in counts:
+        if n < 3 or n > 200:
+            raise OmnitunerError(f"--rollers must be between 3 and 200 (got {n})")
+    if not (math.isfinite(args.radius_mm) and args.radius_mm > 0):
+        raise OmnitunerError(f"--radius-mm must be a positive number (got {args.radius_mm:g})")
+    kw = dict(half_gap_mm=args.half_gap_mm, profile=args.profile,
+              roller_radius_mm=args.roller_radius_mm)
+    assumption = ("flat-chord rollers (the paper's formula, eqs. 1-5)" if args.profile == "chord"
+                  else "round rollers of radius r: (R - r)(1 - cos(pi/n))")
+    if len(counts) == 1 and "-" not in args.rollers:
+        n = counts[0]
+        value = ro.runout_mm(args.radius_mm, n, **kw)
+        numeric = ro.runout_numeric(args.radius_mm, n, **kw)
+        if args.json:
+            print(_dump({"runout_mm": value, "numeric_mm": numeric, "rollers": n,
+                         "radius_mm": args.radius_mm, "half_gap_mm": args.half_gap_mm,
+                         "profile": args.profile}))
+        else:
+            print(f"run-out {value:.4f} mm (rolled numerically: {numeric:.4f} mm) for {n} "
+                  f"rollers on R = {args.radius_mm:g} mm, {assumption}")
+        return 0
+    table = ro.runout_table(args.radius_mm, counts, **kw)
+    if not table:
+        raise OmnitunerError(f"no roller count in {args.rollers} leaves room for rollers with "
+                             f"--half-gap-mm {args.half_gap_mm:g}")
+    if args.json:
+        print(_dump({"radius_mm": args.radius_mm, "half_gap_mm": args.half_gap_mm,
+                     "profile": args.profile,
+                     "table": [{"rollers": n, "runout_mm": v} for n, v in table]}))
+    else:
+        print(f"R = {args.radius_mm:g} mm, c = {args.half_gap_mm:g} mm, {assumption}")
+        print(f"{'rollers':>8}  {'run-out':>10}")
+        for n, v in table:
+            print(f"{n:>8}  {v:>7.4f} mm")
+    return 0
+
+
+# --- serve ---------------------------------------------------------------------------
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from app.server import serve
+
+    return serve(host=args.host, port=args.port, presets_dir=args.presets)
+
+
+# --- entry ---------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import os
+
+    parser = _Parser(prog="omnituner", description="Tune the PD loops of an asymmetric "
+                     "omnidirectional robot (Safavi et al. 2005).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("kinematics", help="P(theta), B+ and the condition number of a layout")
+    _add_config_args(p)
+    p.add_argument("--theta", type=float, default=0.0, help="heading [rad] (default 0)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_kinematics)
+
+    p = sub.add_parser("simulate", help="run one step response")
+    _add_config_args(p)
+    p.add_argument("--open-loop", action="store_true",
+                   help="hold --voltages for step.duration, no controller")
+    p.add_argument("--voltages", help="open-loop wheel voltages U1,U2,... [V]")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("runout", help="wheel run-out against roller count (eqs. 1-5)")
+    p.add_argument("--radius-mm", type=float, required=True, help="wheel radius R [mm]")
+    p.add_argument("--rollers", required=True, help="roller count, or a range like 8-30")
+    p.add_argument("--half-gap-mm", type=float, default=2.0,
+                   help="c: arc from gap middle to roller end [mm] (default 2)")
+    p.add_argument("--profile", choices=("chord", "round"), default="chord",
+                   help="roller profile (default chord: the paper's formula)")
+    p.add_argument("--roller-radius-mm", type=float, default=None,
+                   help="round profile: roller radius [mm] (default: touching rollers)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_runout)
+
+    p = sub.add_parser("serve", help="start the browser dashboard")
+    p.add_argument("--host", default=os.environ.get("OMNITUNER_HOST", "127.0.0.1"),
+                   help="address to bind (default 127.0.0.1; 0.0.0.0 to serve a network)")
+    p.add_argument("--port", type=int, default=int(os.environ.get("OMNITUNER_PORT", "8080")),
+                   help="port (default 8080)")
+    p.add_argument("--presets", default=os.environ.get("OMNITUNER_PRESETS"),
+                   help="folder of saved presets (default: a user data folder)")
+    p.set_defaults(func=cmd_serve)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except OmnitunerError as exc:
+        print(f"omnituner: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,474 @@
+"""Configuration of one simulated step response: robot, motor, controller, plant, step.
+
+Every part is a frozen dataclass with its units in the field comments and its checks
+in ``__post_init__``; change one with :func:`dataclasses.replace` or with dotted
+overrides (:func:`apply_overrides`), e.g. ``controller.position.kp=60``.
+
+The defaults are the paper's robot (Safavi et al. 2005, section 5: m = 3 kg,
+J = 0.014 kg m², L = 0.07 m, wheels at 0°, +110°, -110°, 22 rollers). The paper gives
+no motor constants: the defaults are the catalogue-derived set of the physics notes
+(G = 14, k = 13.4 mNm/A, R_a = 4.3 Ω, r = 30 mm), an assumption, not a measurement.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from typing import Any
+
+from .errors import ConfigError
+
+MODELS = ("pymunk", "exact", "paper")
+MAPPINGS = ("projection", "decoupled")
+DERIVATIVES = ("measurement", "error")
+MIN_WHEELS, MAX_WHEELS = 3, 6
+
+
+def _finite(name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise ConfigError(f"{name} must be a number (got {value!r})")
+    if not math.isfinite(value):
+        raise ConfigError(f"{name} must be a finite number (got {value!r})")
+
+
+def _positive(name: str, value: float, upper: float | None = None) -> None:
+    _finite(name, value)
+    if value <= 0:
+        raise ConfigError(f"{name} must be > 0 (got {value!r})")
+    if upper is not None and value > upper:
+        raise ConfigError(f"{name} must be at most {upper:g} (got {value!r})")
+
+
+def _non_negative(name: str, value: float, upper: float | None = None) -> None:
+    _finite(name, value)
+    if value < 0:
+        raise ConfigError(f"{name} must be >= 0 (got {value!r})")
+    if upper is not None and value > upper:
+        raise ConfigError(f"{name} must be at most {upper:g} (got {value!r})")
+
+
+def _integer(name: str, value: int, lo: int, hi: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise ConfigError(f"{name} must be an integer (got {value!r})")
+    if not lo <= value <= hi:
+        raise ConfigError(f"{name} must be between {lo} and {hi} (got {value})")
+
+
+def _choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"{name} must be one of {', '.join(choices)} (got {value!r})")
+
+
+def _pose(name: str, value: tuple[float, ...]) -> None:
+    if not isinstance(value, tuple) or len(value) != 3:
+        raise ConfigError(f"{name} must be three numbers x [m], y [m], theta [rad] (got {value!r})")
+    for axis, v in zip(("x", "y", "theta"), value, strict=True):
+        _finite(f"{name}.{axis}", v)
+        if abs(v) > 100:
+            raise ConfigError(f"{name}.{axis} must be within ±100 (got {v!r})")
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Geometry and inertia of the robot (paper section 3, eqs. 7-11)."""
+
+    wheel_angles_deg: tuple[float, ...] = (0.0, 110.0, -110.0)  # [deg] a_i, body frame
+    L: float = 0.07  # [m] distance of each wheel from the centre of mass
+    mass: float = 3.0  # [kg] m
+    inertia: float = 0.014  # [kg m^2] J about the centre of mass
+    wheel_radius_mm: float = 30.0  # [mm] R, omni wheel radius
+    rollers: int = 22  # [-] n, rollers per wheel
+    half_gap_mm: float = 2.0  # [mm] c, arc from gap middle to roller end (eq. 4)
+    body_radius: float = 0.09  # [m] radius of the round chassis (18 cm base)
+
+    def __post_init__(self) -> None:
+        angles = self.wheel_angles_deg
+        if not isinstance(angles, tuple):
+            raise ConfigError("robot.wheel_angles_deg must be a list of angles in degrees")
+        if not MIN_WHEELS <= len(angles) <= MAX_WHEELS:
+            raise ConfigError(
+                f"robot.wheel_angles_deg must have {MIN_WHEELS} to {MAX_WHEELS} wheels "
+                f"(got {len(angles)})"
+            )
+        for i, a in enumerate(angles):
+            _finite(f"robot.wheel_angles_deg[{i}]", a)
+            if abs(a) > 360:
+                raise ConfigError(f"robot.wheel_angles_deg[{i}] must be within ±360 (got {a})")
+        _positive("robot.L", self.L, 2.0)
+        _positive("robot.mass", self.mass, 1000.0)
+        _positive("robot.inertia", self.inertia, 1000.0)
+        _positive("robot.wheel_radius_mm", self.wheel_radius_mm, 500.0)
+        _integer("robot.rollers", self.rollers, 3, 200)
+        _non_negative("robot.half_gap_mm", self.half_gap_mm)
+        _positive("robot.body_radius", self.body_radius, 5.0)
+        if self.half_angle_rad <= 0:
+            raise ConfigError(
+                f"robot.half_gap_mm = {self.half_gap_mm:g} mm leaves no roller: with "
+                f"{self.rollers} rollers on R = {self.wheel_radius_mm:g} mm it must be below "
+                f"{math.pi * self.wheel_radius_mm / self.rollers:.3g} mm"
+            )
+
+    @property
+    def n_wheels(self) -> int:
+        return len(self.wheel_angles_deg)
+
+    @property
+    def half_angle_rad(self) -> float:
+        """Half the angle one roller spans, pi/n - c/R [rad] (eq. 5)."""
+        return math.pi / self.rollers - self.half_gap_mm / self.wheel_radius_mm
+
+
+@dataclass(frozen=True)
+class MotorConfig:
+    """Wheel force model f = alpha U - beta v (eq. 20)."""
+
+    alpha: float = 1.4543  # [N/V] force per volt at stall
+    beta: float = 9.0940  # [kg/s] back-EMF damping per wheel
+    u_max: float = 12.0  # [V] supply voltage; |U_i| is clipped to it
+
+    def __post_init__(self) -> None:
+        _positive("motor.alpha", self.alpha, 1e4)
+        _positive("motor.beta", self.beta, 1e5)
+        _positive("motor.u_max", self.u_max, 1000.0)
+
+    @classmethod
+    def from_catalogue(
+        cls,
+        gear_ratio: float,
+        torque_constant: float,
+        armature_resistance: float,
+        wheel_radius_mm: float,
+        u_max: float = 12.0,
+    ) -> MotorConfig:
+        """alpha = G k_t / (R_a r), beta = G^2 k_t k_e / (R_a r^2), with k_e = k_t in SI.
+
+        gear_ratio G [-], torque_constant k_t [N m/A], armature_resistance R_a [ohm],
+        wheel_radius_mm r [mm], u_max [V].
+        """
+        _positive("motor.gear_ratio", gear_ratio, 1e4)
+        _positive("motor.torque_constant", torque_constant, 100.0)
+        _positive("motor.armature_resistance", armature_resistance, 1e4)
+        _positive("motor.wheel_radius_mm", wheel_radius_mm, 500.0)
+        r = wheel_radius_mm / 1000.0
+        k = torque_constant
+        alpha = gear_ratio * k / (armature_resistance * r)
+        beta = gear_ratio**2 * k * k / (armature_resistance * r * r)
+        return cls(alpha=alpha, beta=beta, u_max=u_max)
+
+    @property
+    def top_speed(self) -> float:
+        """Free-running wheel speed at full supply, alpha u_max / beta [m/s]."""
+        return self.alpha * self.u_max / self.beta
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """One digital PD loop (eqs. 28-31) and the limiter on its output."""
+
+    kp: float  # [V/m] or [V/rad]
+    kd: float  # [V s/m] or [V s/rad]
+    limit: float  # [V] limit on |F| (position) or |W_theta| (heading)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The controller of Fig. 6: position PD, heading PD, mapping blocks, eq. (32)."""
+
+    position: PDGains = field(default_factory=lambda: PDGains(kp=60.0, kd=4.0, limit=10.0))
+    heading: PDGains = field(default_factory=lambda: PDGains(kp=6.0, kd=0.3, limit=4.0))
+    rate_hz: float = 50.0  # [Hz] sampling rate (the overhead camera)
+    mapping: str = "projection"  # "projection" (the paper's W-blocks) or "decoupled"
+    derivative: str = "measurement"  # derivative on the "measurement" or the "error"
+
+    def __post_init__(self) -> None:
+        for loop in ("position", "heading"):
+            g = getattr(self, loop)
+            if not isinstance(g, PDGains):
+                raise ConfigError(f"controller.{loop} must have kp, kd and limit")
+            _non_negative(f"controller.{loop}.kp", g.kp, 1e5)
+            _non_negative(f"controller.{loop}.kd", g.kd, 1e4)
+            _positive(f"controller.{loop}.limit", g.limit, 1e4)
+        _positive("controller.rate_hz", self.rate_hz, 1000.0)
+        if self.rate_hz < 1.0:
+            raise ConfigError(f"controller.rate_hz must be at least 1 Hz (got {self.rate_hz})")
+        _choice("controller.mapping", self.mapping, MAPPINGS)
+        _choice("controller.derivative", self.derivative, DERIVATIVES)
+
+    @property
+    def period(self) -> float:
+        """Sampling period T [s]."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """What stands in for the real robot and its camera."""
+
+    model: str = "pymunk"  # "pymunk", "exact" (first principles) or "paper" (eq. 23)
+    substeps: int = 20  # [-] pymunk steps per control period
+    camera_noise_pos: float = 0.0  # [m] std of the camera's position noise
+    camera_noise_heading: float = 0.0  # [rad] std of the camera's heading noise
+    camera_latency: int = 0  # [frames] delay of the camera measurement
+    roller_ripple: bool = False  # vary each wheel's rolling radius with its rotation
+    seed: int = 0  # [-] seed of the camera noise
+    walls: bool = False  # pymunk only: field walls around the origin
+    field_half_x: float = 2.0  # [m] half length of the walled field
+    field_half_y: float = 1.5  # [m] half width of the walled field
+
+    def __post_init__(self) -> None:
+        _choice("plant.model", self.model, MODELS)
+        _integer("plant.substeps", self.substeps, 1, 1000)
+        _non_negative("plant.camera_noise_pos", self.camera_noise_pos, 1.0)
+        _non_negative("plant.camera_noise_heading", self.camera_noise_heading, 1.0)
+        _integer("plant.camera_latency", self.camera_latency, 0, 50)
+        if not isinstance(self.roller_ripple, bool):
+            raise ConfigError(f"plant.roller_ripple must be on or off (got {self.roller_ripple!r})")
+        if not isinstance(self.walls, bool):
+            raise ConfigError(f"plant.walls must be on or off (got {self.walls!r})")
+        _integer("plant.seed", self.seed, 0, 2**32 - 1)
+        _positive("plant.field_half_x", self.field_half_x, 100.0)
+        _positive("plant.field_half_y", self.field_half_y, 100.0)
+
+
+@dataclass(frozen=True)
+class StepConfig:
+    """The set-point step: from ``start`` to ``target``, each (x [m], y [m], theta [rad])."""
+
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    target: tuple[float, float, float] = (0.5, 0.3, 1.0)
+    duration: float = 3.0  # [s]
+
+    def __post_init__(self) -> None:
+        _pose("step.start", self.start)
+        _pose("step.target", self.target)
+        _positive("step.duration", self.duration, 60.0)
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything one simulated step response depends on."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    motor: MotorConfig = field(default_factory=MotorConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    step: StepConfig = field(default_factory=StepConfig)
+
+    def __post_init__(self) -> None:
+        for name, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(f"{name} must be a {cls.__name__}")
+        from .kinematics import check_layout  # kinematics imports nothing from here
+
+        check_layout(self.robot)
+        if self.plant.roller_ripple and self.plant.model == "paper":
+            raise ConfigError(
+                "plant.roller_ripple needs per-wheel forces: use plant.model=exact or pymunk "
+                "(eq. 23 lumps the wheels into one isotropic damping)"
+            )
+        if self.plant.walls and self.plant.model != "pymunk":
+            raise ConfigError("plant.walls needs plant.model=pymunk")
+        if self.plant.walls:
+            for which in ("start", "target"):
+                x, y, _ = getattr(self.step, which)
+                r = self.robot.body_radius
+                if abs(x) + r > self.plant.field_half_x or abs(y) + r > self.plant.field_half_y:
+                    raise ConfigError(f"step.{which} puts the robot outside the field walls")
+
+    @property
+    def samples(self) -> int:
+        """Number of control periods in the step, round(duration * rate)."""
+        return max(1, round(self.step.duration * self.controller.rate_hz))
+
+
+_SECTIONS: dict[str, type] = {
+    "robot": RobotConfig,
+    "motor": MotorConfig,
+    "controller": ControllerConfig,
+    "plant": PlantConfig,
+    "step": StepConfig,
+}
+
+
+# --- dictionaries -------------------------------------------------------------------
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """The config as plain JSON-ready values (tuples become lists)."""
+
+    def conv(v: Any) -> Any:
+        if is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in fields(v)}
+        if isinstance(v, tuple):
+            return [conv(x) for x in v]
+        return v
+
+    return conv(config)
+
+
+def _coerce(name: str, default: Any, value: Any) -> Any:
+    """A JSON value checked against the type of the field's default."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name} must be true or false (got {value!r})")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name} must be an integer (got {value!r})")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name} must be a number (got {value!r})")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} must be a string (got {value!r})")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{name} must be a list of numbers (got {value!r})")
+        out = []
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"{name}[{i}] must be a number (got {v!r})")
+            out.append(float(v))
+        return tuple(out)
+    raise ConfigError(f"{name} has an unsupported type")  # pragma: no cover
+
+
+def _from_mapping(cls: type, data: Any, prefix: str, default: Any) -> Any:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{prefix} must be an object with fields {_field_list(cls)}")
+    names = {f.name for f in fields(cls)}
+    for key in data:
+        if key not in names:
+            raise ConfigError(f"unknown field {prefix}.{key}; {prefix} has {_field_list(cls)}")
+    kwargs = {}
+    for f in fields(cls):
+        current = getattr(default, f.name)
+        if f.name not in data:
+            kwargs[f.name] = current
+        elif is_dataclass(current):
+            kwargs[f.name] = _from_mapping(type(current), data[f.name], f"{prefix}.{f.name}",
+                                           current)
+        else:
+            kwargs[f.name] = _coerce(f"{prefix}.{f.name}", current, data[f.name])
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # pragma: no cover - all fields are given
+        raise ConfigError(f"{prefix}: {exc}") from None
+
+
+def _field_list(cls: type) -> str:
+    return ", ".join(f.name for f in fields(cls))
+
+
+def from_dict(data: Any, base: Config | None = None) -> Config:
+    """A config from plain values; fields left out keep the value of ``base``."""
+    base = base or Config()
+    if not isinstance(data, Mapping):
+        raise ConfigError("a config must be an object with fields " + _field_list(Config))
+    for key in data:
+        if key not in _SECTIONS:
+            raise ConfigError(f"unknown section {key!r}; sections are {', '.join(_SECTIONS)}")
+    parts = {
+        name: _from_mapping(cls, data[name], name, getattr(base, name)) if name in data
+        else getattr(base, name)
+        for name, cls in _SECTIONS.items()
+    }
+    return Config(**parts)
+
+
+# --- dotted overrides ----------------------------------------------------------------
+
+_TRUE = {"1", "true", "on", "yes"}
+_FALSE = {"0", "false", "off", "no"}
+
+
+def _parse_text(name: str, default: Any, text: str) -> Any:
+    text = text.strip()
+    try:
+        if isinstance(default, bool):
+            low = text.lower()
+            if low in _TRUE:
+                return True
+            if low in _FALSE:
+                return False
+            raise ValueError
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+        if isinstance(default, str):
+            return text
+        if isinstance(default, tuple):
+            return tuple(float(p) for p in text.split(",") if p.strip() != "")
+    except ValueError:
+        pass
+    kind = {bool: "on or off", int: "an integer", float: "a number", str: "text",
+            tuple: "comma-separated numbers"}[type(default) if type(default) in
+                                               (bool, int, float, str) else tuple]
+    raise ConfigError(f"{name} must be {kind} (got {text!r})")
+
+
+def parse_override(text: str) -> tuple[str, str]:
+    """Split ``KEY=VALUE``."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(
+            f"override {text!r} must look like KEY=VALUE, e.g. controller.position.kp=60")
+    return key.strip(), value
+
+
+def _set_path(obj: Any, path: list[str], text: str, done: list[str]) -> Any:
+    name = ".".join(done + path[:1])
+    head = path[0]
+    names = [f.name for f in fields(obj)]
+    if head not in names:
+        where = ".".join(done) or "the config"
+        raise ConfigError(f"unknown key {'.'.join(done + path)}; {where} has {', '.join(names)}")
+    current = getattr(obj, head)
+    if is_dataclass(current):
+        if len(path) == 1:
+            sub = ", ".join(f"{name}.{f.name}" for f in fields(current))
+            raise ConfigError(f"{name} is a section; set one of {sub}")
+        new = _set_path(current, path[1:], text, done + [head])
+    else:
+        if len(path) > 1:
+            raise ConfigError(f"unknown key {'.'.join(done + path)}; {name} has no fields")
+        new = _parse_text(name, current, text)
+    return replace(obj, **{head: new})
+
+
+def apply_overrides(config: Config, overrides: Iterable[str]) -> Config:
+    """``config`` with each ``KEY=VALUE`` applied in order, validated."""
+    for item in overrides:
+        key, value = parse_override(item)
+        config = _set_path(config, key.split("."), value, [])
+    return config
+
+
+def override_keys(config: Config | None = None) -> list[str]:
+    """Every dotted key :func:`apply_overrides` accepts."""
+    config = config or Config()
+    keys: list[str] = []
+
+    def walk(obj: Any, prefix: str) -> None:
+        for f in fields(obj):
+            v = getattr(obj, f.name)
+            if is_dataclass(v):
+                walk(v, f"{prefix}{f.name}.")
+            else:
+                keys.append(prefix + f.name)
+
+    walk(config, "")
+    return keys
+
+
+def with_gains(config: Config, loop: str, kp: float, kd: float) -> Config:
+    """``config`` with the gains of ``loop`` ("position" or "heading") replaced."""
+    ctrl = config.controller
+    gains = dataclasses.replace(getattr(ctrl, loop), kp=float(kp), kd=float(kd))
+    return replace(config, controller=replace(ctrl, **{loop: gains}))

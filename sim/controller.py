@@ -1,0 +1,81 @@
+"""The paper's controller (section 5, eqs. 28-32, Fig. 6), sampled at ``rate_hz``.
+
+At each sample k, from the camera's measurement z_k = (x, y, θ):
+
+* position PD on the world-frame error e = p* - z_xy, with the backward difference
+  of eq. (29): ``F = Kp e + Kd d``, where d = -(z_k - z_{k-1})/T on the measurement
+  (default: no kick on a set-point step) or (e_k - e_{k-1})/T on the error;
+* limiter on the norm of F;
+* heading PD on the wrapped error, ``W_θ = Kp_θ e_θ + Kd_θ d_θ``, clipped to its limit;
+* mapping blocks: ``projection`` U_i = (R(θ) D_i)·F + W_θ (eq. 32), or ``decoupled``
+  U = B⁺ [(N/2) F; N L W_θ];
+* U clipped to ±u_max (duty cycle times supply).
+
+Before the step the set point is the start pose, so on the error the first
+difference sees the whole step (the kick the paper warns of).
+
+Gains may be floats or numpy arrays over a batch (see :mod:`sim._backend`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ._backend import SCALAR, Backend, clip, wrap
+from .config import Config
+from .kinematics import mapping_matrix
+
+
+class PDController:
+    """One controller instance per run: it keeps the previous sample."""
+
+    def __init__(self, config: Config, backend: Backend = SCALAR,
+                 gains: dict[str, Any] | None = None, target: Any = None) -> None:
+        c = config.controller
+        gains = gains or {}
+        self.b = backend
+        self.kp = gains.get("position.kp", c.position.kp)
+        self.kd = gains.get("position.kd", c.position.kd)
+        self.lim = gains.get("position.limit", c.position.limit)
+        self.kp_h = gains.get("heading.kp", c.heading.kp)
+        self.kd_h = gains.get("heading.kd", c.heading.kd)
+        self.lim_h = gains.get("heading.limit", c.heading.limit)
+        self.T = c.period
+        self.on_error = c.derivative == "error"
+        W = mapping_matrix(config.robot.wheel_angles_deg, config.robot.L, c.mapping)
+        self.W = [[float(v) for v in row] for row in W]
+        self.u_max = config.motor.u_max
+        self.start = config.step.start
+        self.target = config.step.target if target is None else target
+        self.prev: tuple[Any, Any, Any] | None = None
+
+    def step(self, z: tuple[Any, Any, Any]) -> list[Any]:
+        """Wheel voltages U [V] for measurement z = (x [m], y [m], θ [rad])."""
+        b = self.b
+        zx, zy, zt = z
+        tx, ty, tt = self.target
+        ex, ey, et = tx - zx, ty - zy, wrap(b, tt - zt)
+        if self.prev is None:  # first sample
+            if self.on_error:
+                sx, sy, st = self.start
+                self.prev = (sx - zx, sy - zy, wrap(b, st - zt))
+            else:
+                self.prev = z
+        px, py, pt = self.prev
+        inv_t = 1.0 / self.T
+        if self.on_error:
+            dx, dy, dt = (ex - px) * inv_t, (ey - py) * inv_t, wrap(b, et - pt) * inv_t
+            self.prev = (ex, ey, et)
+        else:
+            dx, dy, dt = -(zx - px) * inv_t, -(zy - py) * inv_t, -wrap(b, zt - pt) * inv_t
+            self.prev = z
+        fx = self.kp * ex + self.kd * dx
+        fy = self.kp * ey + self.kd * dy
+        norm = b.hypot(fx, fy)
+        scale = self.lim / b.maximum(norm, self.lim)  # 1 inside the limit
+        fx, fy = fx * scale, fy * scale
+        w_t = clip(b, self.kp_h * et + self.kd_h * dt, -self.lim_h, self.lim_h)
+        c, s = b.cos(zt), b.sin(zt)
+        fbx, fby = c * fx + s * fy, -s * fx + c * fy  # F in the body frame
+        u_max = self.u_max
+        return [clip(b, w[0] * fbx + w[1] * fby + w[2] * w_t, -u_max, u_max) for w in self.W]

@@ -1,0 +1,98 @@
+"""Kinematics of an N-wheel omni robot (paper section 3, eqs. 6-17, generalized).
+
+Wheel i sits at angle a_i in the body frame at distance L from the centre of mass,
+``P_oi = L [cos a_i, sin a_i]`` (eqs. 7-9), and drives along
+``D_i = R(pi/2) P_oi / L = [-sin a_i, cos a_i]`` (eqs. 10-11). Row i of
+``P̂(theta)`` is ``[(R(theta) D_i)^T, L]`` and the wheel speeds are
+``v = P̂(theta) q̇`` (eq. 17). By power balance the generalized force of the wheel
+forces f is ``Q = P̂(theta)^T f``, so ``B = P̂^T`` maps wheel forces to (F_x, F_y, tau).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import SingularLayoutError
+
+#: A layout whose dimensionless condition number exceeds this is refused.
+MAX_CONDITION = 50.0
+
+
+def rotation(theta: float) -> np.ndarray:
+    """Eq. (6): the 2x2 rotation R(theta)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def wheel_positions(angles_deg, L: float) -> np.ndarray:
+    """Eqs. (7)-(9): P_oi, shape (N, 2) [m], body frame."""
+    a = np.radians(np.asarray(angles_deg, dtype=float))
+    return L * np.column_stack([np.cos(a), np.sin(a)])
+
+
+def drive_directions(angles_deg) -> np.ndarray:
+    """Eqs. (10)-(11): D_i = R(pi/2) P_oi / L, shape (N, 2), body frame."""
+    a = np.radians(np.asarray(angles_deg, dtype=float))
+    return np.column_stack([-np.sin(a), np.cos(a)])
+
+
+def p_hat(angles_deg, L: float, theta: float = 0.0) -> np.ndarray:
+    """Eqs. (17)/(24): P̂(theta), shape (N, 3); wheel speeds v = P̂ q̇."""
+    d = drive_directions(angles_deg) @ rotation(theta).T
+    return np.column_stack([d, np.full(len(d), L)])
+
+
+def b_matrix(angles_deg, L: float, theta: float = 0.0) -> np.ndarray:
+    """B = P̂(theta)^T, shape (3, N): generalized force (F_x, F_y, tau) = B f."""
+    return p_hat(angles_deg, L, theta).T
+
+
+def b_pinv(angles_deg, L: float, theta: float = 0.0) -> np.ndarray:
+    """B⁺, shape (N, 3): the exact inverse for N = 3, the pseudo-inverse beyond."""
+    return np.linalg.pinv(b_matrix(angles_deg, L, theta))
+
+
+def condition_number(angles_deg) -> float:
+    """Condition number of P̂ with its heading column divided by L (unit-free).
+
+    Dividing by L keeps the number about the wheel angles alone: 1.41 for the
+    symmetric 120° robot, infinite when all drive directions are parallel.
+    """
+    m = p_hat(angles_deg, 1.0)
+    s = np.linalg.svd(m, compute_uv=False)
+    return math.inf if s[-1] <= 1e-12 * s[0] else float(s[0] / s[-1])
+
+
+def check_layout(robot) -> float:
+    """Refuse a wheel layout that cannot make every planar motion; returns its condition."""
+    c = condition_number(robot.wheel_angles_deg)
+    angles = ", ".join(f"{a:g}" for a in robot.wheel_angles_deg)
+    if not math.isfinite(c):
+        raise SingularLayoutError(
+            f"robot.wheel_angles_deg = {angles} is singular: the drive directions cannot "
+            "produce every planar motion (e.g. all parallel or two wheels on one spot)"
+        )
+    if c > MAX_CONDITION:
+        raise SingularLayoutError(
+            f"robot.wheel_angles_deg = {angles} is nearly singular (condition number "
+            f"{c:.0f} > {MAX_CONDITION:g}): spread the wheels further apart"
+        )
+    return c
+
+
+def mapping_matrix(angles_deg, L: float, mapping: str) -> np.ndarray:
+    """W, shape (N, 3), with U = W [F_body; W_theta] for the controller's mapping blocks.
+
+    ``projection`` (Fig. 6, eq. 32): U_i = D_i . F_body + W_theta, i.e. rows [D_i, 1].
+    ``decoupled``: U = B0⁺ diag(N/2, N/2, N L) [F_body; W_theta], which behaves on any
+    layout as the projection does on a symmetric robot. F_body = R(theta)^T F.
+    """
+    d = drive_directions(angles_deg)
+    n = len(d)
+    if mapping == "projection":
+        return np.column_stack([d, np.ones(n)])
+    if mapping == "decoupled":
+        return b_pinv(angles_deg, L) @ np.diag([n / 2.0, n / 2.0, n * L])
+    raise ValueError(f"unknown mapping {mapping!r}")

@@ -1,0 +1,201 @@
+"""Step-response metrics per axis (x, y, θ).
+
+:func:`axis_metrics` uses python-control's ``step_info`` after normalizing the trace
+to ``(y - y0) / (r - y0)`` with ``final_output=1`` (``step_info`` itself neither
+subtracts the initial value nor accepts a zero final value, and raises on a trace
+that never reaches 90 %). :func:`batch_axis_metrics` computes the same numbers for a
+whole batch with numpy; the tests hold the two to each other.
+
+Per axis: ``rise_time`` (10-90 %) [s], ``settling_time`` (2 % band) [s],
+``overshoot_pct`` [%], ``peak`` (the value of the axis at its largest excursion, in
+the axis unit), ``steady_state_error`` (r - y at the end, axis unit). An axis whose
+set point does not move reports ``coupling``, its peak deviation from the start, in
+place of rise, settling and overshoot. ``status`` is ``ok``, ``no step``,
+``did not rise``, ``did not settle`` or ``unstable``; none of them raises.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+AXES = ("x", "y", "theta")
+#: A state farther than this from the target [m or rad] counts as diverged.
+DIVERGED = 100.0
+#: Zero-step threshold [m or rad].
+NO_STEP = 1e-9
+RISE = (0.1, 0.9)
+SETTLE = 0.02
+
+
+@dataclass(frozen=True)
+class AxisMetrics:
+    """Metrics of one axis; a value is None where it does not apply or was not reached."""
+
+    rise_time: float | None
+    settling_time: float | None
+    overshoot_pct: float | None
+    peak: float | None
+    steady_state_error: float | None
+    coupling: float | None
+    status: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _none(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def oscillation_tol(step: float, noise: float = 0.0) -> float:
+    """Amplitude below which a residual wiggle is not called instability [m or rad]."""
+    return max(SETTLE * abs(step), 2e-3, 4.0 * noise)
+
+
+def _diverging(e: np.ndarray, tol: float) -> bool:
+    """True when the error of the last quarter keeps oscillating without decaying."""
+    n = len(e)
+    if n < 8:
+        return False
+    q = n // 4
+    last, before = e[-q:], e[-2 * q:-q]
+    amp_last = float(np.max(np.abs(last)))
+    if amp_last <= tol:
+        return False
+    crossings = int(np.count_nonzero(np.diff(np.signbit(e[-2 * q:]))))
+    return crossings >= 2 and amp_last >= 0.9 * float(np.max(np.abs(before)))
+
+
+def effective_target(axis: str, y0: float, r: float) -> float:
+    """The set point the controller converges to: the wrapped heading goes the short way."""
+    if axis == "theta":
+        return y0 + math.atan2(math.sin(r - y0), math.cos(r - y0))
+    return r
+
+
+def axis_metrics(t: np.ndarray, y: np.ndarray, y0: float, r: float, axis: str = "x",
+                 noise: float = 0.0) -> AxisMetrics:
+    """Metrics of one trace ``y`` (samples at times ``t``) stepping from ``y0`` to ``r``."""
+    import control  # python-control is only needed here
+
+    r = effective_target(axis, y0, r)
+    y = np.asarray(y, dtype=float)
+    step = r - y0
+    if not np.all(np.isfinite(y)) or np.max(np.abs(y - r)) > DIVERGED:
+        return AxisMetrics(None, None, None, None, None, None, "unstable")
+    sse = float(r - y[-1])
+    unstable = _diverging(y - r, oscillation_tol(step, noise))
+    if abs(step) < NO_STEP:
+        dev = y - y0
+        i = int(np.argmax(np.abs(dev)))
+        return AxisMetrics(None, None, None, float(y[i]), sse, float(abs(dev[i])),
+                           "unstable" if unstable else "no step")
+    yn = (y - y0) / step
+    i = int(np.argmax(np.abs(yn)))
+    peak = float(y[i])
+    if np.max(yn) < RISE[1]:
+        overshoot = max(0.0, float(np.max(yn)) - 1.0) * 100.0
+        return AxisMetrics(None, None, overshoot, peak, sse, None,
+                           "unstable" if unstable else "did not rise")
+    info = control.step_info(yn, timepts=t, final_output=1.0,
+                             SettlingTimeThreshold=SETTLE, RiseTimeLimits=RISE)
+    settling = _none(info["SettlingTime"])
+    status = "unstable" if unstable else ("ok" if settling is not None else "did not settle")
+    return AxisMetrics(_none(info["RiseTime"]), settling, float(info["Overshoot"]), peak, sse,
+                       None, status)
+
+
+def pose_metrics(t: np.ndarray, pose: np.ndarray, start, target,
+                 noise: tuple[float, float] = (0.0, 0.0)) -> dict[str, AxisMetrics]:
+    """:func:`axis_metrics` for x, y and θ of a (samples, 3) pose trace."""
+    noises = (noise[0], noise[0], noise[1])
+    return {a: axis_metrics(t, pose[:, j], start[j], target[j], a, noises[j])
+            for j, a in enumerate(AXES)}
+
+
+# --- batch ---------------------------------------------------------------------------
+
+
+def _first_index(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the first True per row, and whether there is one."""
+    has = mask.any(axis=1)
+    return np.argmax(mask, axis=1), has
+
+
+def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
+                       noise: float = 0.0) -> dict[str, np.ndarray]:
+    """The numbers of :func:`axis_metrics` for a batch ``y`` of shape (B, samples).
+
+    ``y0`` and ``r`` are scalars or arrays of shape (B,). Returns arrays of shape (B,):
+    NaN where the single version gives None, and ``status`` as an array of strings.
+    """
+    y = np.asarray(y, dtype=float)
+    B, n = y.shape
+    y0 = np.broadcast_to(np.asarray(y0, dtype=float), (B,))
+    r = np.broadcast_to(np.asarray(r, dtype=float), (B,))
+    if axis == "theta":
+        r = y0 + np.arctan2(np.sin(r - y0), np.cos(r - y0))
+    step = r - y0
+    nan = np.full(B, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        finite = np.all(np.isfinite(y), axis=1)
+        err = y - r[:, None]
+        diverged = ~finite | ~(np.max(np.abs(np.where(np.isfinite(err), err, np.inf)), axis=1)
+                               <= DIVERGED)
+        sse = r - y[:, -1]
+        no_step = np.abs(step) < NO_STEP
+        safe_step = np.where(no_step, 1.0, step)
+        yn = (y - y0[:, None]) / safe_step[:, None]
+        peak_i = np.argmax(np.abs(np.where(no_step[:, None], y - y0[:, None], yn)), axis=1)
+        rows = np.arange(B)
+        peak = y[rows, peak_i]
+        coupling = np.where(no_step, np.abs(y[rows, peak_i] - y0), np.nan)
+        i_lo, _ = _first_index(yn >= RISE[0])
+        i_hi, rose = _first_index(yn >= RISE[1])
+        rise = np.where(rose, t[i_hi] - t[i_lo], np.nan)
+        outside = np.abs(yn - 1.0) >= SETTLE
+        last_out = n - 1 - np.argmax(outside[:, ::-1], axis=1)
+        settled_i = np.where(outside.any(axis=1), last_out + 1, 0)
+        settling = np.where(settled_i < n, t[np.minimum(settled_i, n - 1)], np.nan)
+        overshoot = np.maximum(0.0, np.max(yn, axis=1) - 1.0) * 100.0
+        # oscillation test of the last quarter, as in _diverging
+        q = n // 4
+        tol = np.maximum(np.maximum(SETTLE * np.abs(step), 2e-3), 4.0 * noise)
+        if n >= 8:
+            amp_last = np.max(np.abs(err[:, -q:]), axis=1)
+            amp_before = np.max(np.abs(err[:, -2 * q:-q]), axis=1)
+            crossings = np.count_nonzero(np.diff(np.signbit(err[:, -2 * q:]), axis=1), axis=1)
+            osc = (amp_last > tol) & (crossings >= 2) & (amp_last >= 0.9 * amp_before)
+        else:
+            osc = np.zeros(B, dtype=bool)
+    unstable = diverged | osc
+    status = np.where(no_step, "no step",
+                      np.where(~rose, "did not rise",
+                               np.where(np.isnan(settling), "did not settle", "ok")))
+    status = np.where(unstable, "unstable", status).astype(object)
+    step_rows = ~no_step & ~diverged
+    return {
+        "rise_time": np.where(step_rows & rose, rise, nan),
+        "settling_time": np.where(step_rows & rose, settling, nan),
+        "overshoot_pct": np.where(step_rows, overshoot, nan),
+        "peak": np.where(diverged, nan, peak),
+        "steady_state_error": np.where(diverged, nan, sse),
+        "coupling": np.where(diverged, nan, coupling),
+        "status": status,
+    }
+
+
+def second_order_step(t: np.ndarray, zeta: float, wn: float) -> np.ndarray:
+    """Closed-form unit step of wn² / (s² + 2 ζ wn s + wn²), 0 < ζ < 1."""
+    wd = wn * math.sqrt(1.0 - zeta**2)
+    phi = math.acos(zeta)
+    return 1.0 - np.exp(-zeta * wn * t) * np.sin(wd * t + phi) / math.sqrt(1.0 - zeta**2)
+
+
+def second_order_overshoot_pct(zeta: float) -> float:
+    """100 exp(-π ζ / sqrt(1 - ζ²))."""
+    return 100.0 * math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta**2))

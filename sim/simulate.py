@@ -1,0 +1,208 @@
+"""Run a step response: camera, controller and plant, sample by sample.
+
+At each control sample k (t_k = k T) the camera reports the true pose of sample
+k - latency plus Gaussian noise; the controller turns it into wheel voltages, which
+the plant holds for one period (zero-order hold). :func:`simulate` runs one
+configuration on the plant it names; :func:`simulate_batch` runs many gain sets (or
+targets) at once on the ``exact`` (or ``paper``) model with numpy over the batch.
+Both use the same controller and model code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._backend import VECTOR, Backend
+from .config import Config
+from .controller import PDController
+from .errors import ConfigError
+from .metrics import AXES, AxisMetrics, batch_axis_metrics, pose_metrics
+from .plants import ModelPlant, make_plant
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One step response. Arrays are read-only.
+
+    t: (K+1,) control sample times [s]; pose: (K+1, 3) true (x [m], y [m], θ [rad]);
+    velocity: (K+1, 3) world (ẋ, ẏ, θ̇); measured: (K+1, 3) what the camera reported;
+    u: (K+1, N) wheel voltages [V] computed at each sample (held until the next);
+    metrics: per axis; stable: no axis diverged or kept oscillating.
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    velocity: np.ndarray
+    measured: np.ndarray
+    u: np.ndarray
+    metrics: dict[str, AxisMetrics]
+    stable: bool
+    config: Config
+    open_loop: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready values (non-finite numbers become None)."""
+
+        def clean(a: np.ndarray) -> list:
+            return [[None if not math.isfinite(v) else v for v in row] for row in a.tolist()]
+
+        return {
+            "t": self.t.tolist(),
+            "pose": clean(self.pose),
+            "u": clean(self.u),
+            "metrics": {a: m.to_dict() for a, m in self.metrics.items()},
+            "stable": self.stable,
+        }
+
+
+class Camera:
+    """The overhead camera: latency in whole frames and Gaussian noise, seeded."""
+
+    def __init__(self, config: Config, samples: int) -> None:
+        p = config.plant
+        self.latency = p.camera_latency
+        rng = np.random.default_rng(p.seed)
+        std = np.array([p.camera_noise_pos, p.camera_noise_pos, p.camera_noise_heading])
+        self.noise = (rng.standard_normal((samples, 3)) * std).tolist() if std.any() else None
+
+    def measure(self, k: int, poses: list) -> tuple:
+        x, y, th = poses[max(0, k - self.latency)]
+        if self.noise is None:
+            return x, y, th
+        nx, ny, nt = self.noise[k]
+        return x + nx, y + ny, th + nt
+
+
+def _run(plant, controller, camera: Camera, samples: int, open_loop_u=None):
+    poses, vels, meas, us = [], [], [], []
+    for k in range(samples):
+        poses.append(plant.pose())
+        vels.append(plant.velocity())
+        z = camera.measure(k, poses)
+        meas.append(z)
+        u = open_loop_u if open_loop_u is not None else controller.step(z)
+        us.append(u)
+        if k < samples - 1:
+            plant.advance(u)
+    return poses, vels, meas, us
+
+
+def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> SimResult:
+    """The step response of ``config`` on its plant (``config.plant.model``).
+
+    With ``open_loop_voltages`` (one per wheel) the voltages are held for the whole
+    ``step.duration`` and no controller runs.
+    """
+    n = config.samples + 1
+    t = np.arange(n) * config.controller.period
+    plant = make_plant(config)
+    u0 = None
+    if open_loop_voltages is not None:
+        u0 = [float(v) for v in open_loop_voltages]
+        if len(u0) != config.robot.n_wheels:
+            raise ConfigError(
+                f"--voltages needs one value per wheel: {config.robot.n_wheels} "
+                f"(got {len(u0)})"
+            )
+        for v in u0:
+            if not math.isfinite(v) or abs(v) > config.motor.u_max:
+                raise ConfigError(f"open-loop voltage {v:g} V is outside ±u_max = "
+                                  f"{config.motor.u_max:g} V")
+    controller = PDController(config) if u0 is None else None
+    poses, vels, meas, us = _run(plant, controller, Camera(config, n), n, u0)
+    pose = np.array(poses)
+    p = config.plant
+    metrics = pose_metrics(t, pose, config.step.start, config.step.target,
+                           (p.camera_noise_pos, p.camera_noise_heading))
+    if u0 is not None:
+        stable = bool(np.all(np.isfinite(pose)))
+    else:
+        stable = all(m.status != "unstable" for m in metrics.values())
+    return SimResult(t=_frozen(t), pose=_frozen(pose), velocity=_frozen(np.array(vels)),
+                     measured=_frozen(np.array(meas)), u=_frozen(np.array(us)),
+                     metrics=metrics, stable=stable, config=config,
+                     open_loop=u0 is not None)
+
+
+# --- batch ---------------------------------------------------------------------------
+
+BATCH_KEYS = ("position.kp", "position.kd", "position.limit",
+              "heading.kp", "heading.kd", "heading.limit")
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """B step responses at once. pose: (B, K+1, 3); u: (B, K+1, N); metrics[axis][name]
+    is an array of shape (B,) (NaN where a single run reports None); stable: (B,)."""
+
+    t: np.ndarray
+    pose: np.ndarray
+    u: np.ndarray
+    metrics: dict[str, dict[str, np.ndarray]]
+    stable: np.ndarray
+    model: str
+
+    def __len__(self) -> int:
+        return self.pose.shape[0]
+
+
+def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
+                   targets: np.ndarray | None = None,
+                   backend: Backend = VECTOR) -> BatchResult:
+    """Many step responses of ``config`` at once on the ``exact`` model.
+
+    ``gains`` maps keys of :data:`BATCH_KEYS` (e.g. ``"position.kp"``) to arrays of
+    shape (B,); ``targets`` is an optional (B, 3) array of set points. Keys left out
+    keep the config's value. ``paper`` is honoured; ``pymunk`` runs as ``exact``
+    (pymunk has no batch), which the result's ``model`` says.
+    """
+    gains = dict(gains or {})
+    for key in gains:
+        if key not in BATCH_KEYS:
+            raise ConfigError(f"unknown batch key {key!r}; use one of {', '.join(BATCH_KEYS)}")
+    sizes = {len(np.atleast_1d(v)) for v in gains.values()}
+    if targets is not None:
+        targets = np.asarray(targets, dtype=float)
+        if targets.ndim != 2 or targets.shape[1] != 3:
+            raise ConfigError("batch targets must have shape (B, 3)")
+        sizes.add(len(targets))
+    if len(sizes) > 1:
+        raise ConfigError(f"batch arrays differ in length: {sorted(sizes)}")
+    B = sizes.pop() if sizes else 1
+    arrays = {k: np.broadcast_to(np.asarray(v, dtype=float), (B,)).copy()
+              for k, v in gains.items()}
+    for k, v in arrays.items():
+        if not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise ConfigError(f"batch {k} must hold finite numbers >= 0")
+    tgt = None
+    if targets is not None:
+        tgt = tuple(targets[:, j].copy() for j in range(3))
+    model = "paper" if config.plant.model == "paper" else "exact"
+    start = tuple(np.full(B, v) for v in config.step.start)
+    n = config.samples + 1
+    t = np.arange(n) * config.controller.period
+    plant = ModelPlant(config, backend, start=start, model=model)
+    controller = PDController(config, backend, gains=arrays, target=tgt)
+    poses, _, _, us = _run(plant, controller, Camera(config, n), n)
+    pose = np.stack([np.stack(p, axis=-1) for p in poses], axis=1)  # (B, n, 3)
+    u = np.stack([np.broadcast_to(np.stack(np.broadcast_arrays(*x), axis=-1),
+                                  (B, len(x))) for x in us], axis=1)
+    p = config.plant
+    noises = (p.camera_noise_pos, p.camera_noise_pos, p.camera_noise_heading)
+    target_cols = tgt if tgt is not None else config.step.target
+    metrics = {a: batch_axis_metrics(t, pose[:, :, j], config.step.start[j], target_cols[j],
+                                     a, noises[j])
+               for j, a in enumerate(AXES)}
+    stable = np.all([metrics[a]["status"] != "unstable" for a in AXES], axis=0)
+    return BatchResult(t=_frozen(t), pose=_frozen(pose), u=_frozen(u), metrics=metrics,
+                       stable=stable, model=model)
