@@ -21,7 +21,7 @@ from typing import Any
 from .errors import ConfigError
 
 MODELS = ("pymunk", "exact", "paper")
-MAPPINGS = ("projection", "decoupled")
+MAPPINGS = ("projection", "decoupled", "compensated")
 DERIVATIVES = ("measurement", "error")
 MIN_WHEELS, MAX_WHEELS = 3, 6
 
@@ -179,7 +179,7 @@ class ControllerConfig:
     position: PDGains = field(default_factory=lambda: PDGains(kp=60.0, kd=4.0, limit=10.0))
     heading: PDGains = field(default_factory=lambda: PDGains(kp=6.0, kd=0.3, limit=4.0))
     rate_hz: float = 50.0  # [Hz] sampling rate (the overhead camera)
-    mapping: str = "projection"  # "projection" (the paper's W-blocks) or "decoupled"
+    mapping: str = "projection"  # "projection" (the paper's W-blocks), "decoupled", "compensated"
     derivative: str = "measurement"  # derivative on the "measurement" or the "error"
 
     def __post_init__(self) -> None:

@@ -8,7 +8,9 @@ At each sample k, from the camera's measurement z_k = (x, y, θ):
 * limiter on the norm of F;
 * heading PD on the wrapped error, ``W_θ = Kp_θ e_θ + Kd_θ d_θ``, clipped to its limit;
 * mapping blocks: ``projection`` U_i = (R(θ) D_i)·F + W_θ (eq. 32), or ``decoupled``
-  U = B⁺ [(N/2) F; N L W_θ];
+  U = B⁺ [(N/2) F; N L W_θ], or ``compensated``: decoupled plus
+  ``C ν̂`` that cancels the asymmetric part of the back-EMF damping
+  (:func:`sim.kinematics.damping_compensation`), ν̂ the camera's body velocity;
 * U clipped to ±u_max (duty cycle times supply).
 
 Before the step the set point is the start pose, so on the error the first
@@ -23,7 +25,7 @@ from typing import Any
 
 from ._backend import SCALAR, Backend, clip, wrap
 from .config import Config
-from .kinematics import mapping_matrix
+from .kinematics import damping_compensation, mapping_matrix
 
 
 class PDController:
@@ -44,6 +46,13 @@ class PDController:
         self.on_error = c.derivative == "error"
         W = mapping_matrix(config.robot.wheel_angles_deg, config.robot.L, c.mapping)
         self.W = [[float(v) for v in row] for row in W]
+        self.C = None
+        if c.mapping == "compensated":
+            m = config.motor
+            C = damping_compensation(config.robot.wheel_angles_deg, config.robot.L,
+                                     m.beta / m.alpha)
+            self.C = [[float(v) for v in row] for row in C]
+        self.prev_z: tuple[Any, Any, Any] | None = None
         self.u_max = config.motor.u_max
         self.start = config.step.start
         self.target = config.step.target if target is None else target
@@ -77,5 +86,13 @@ class PDController:
         w_t = clip(b, self.kp_h * et + self.kd_h * dt, -self.lim_h, self.lim_h)
         c, s = b.cos(zt), b.sin(zt)
         fbx, fby = c * fx + s * fy, -s * fx + c * fy  # F in the body frame
+        u = [w[0] * fbx + w[1] * fby + w[2] * w_t for w in self.W]
+        if self.C is not None:
+            qx, qy, qt = self.prev_z or z
+            vx, vy = (zx - qx) * inv_t, (zy - qy) * inv_t
+            vbx, vby, wb = c * vx + s * vy, -s * vx + c * vy, wrap(b, zt - qt) * inv_t
+            u = [ui + ci[0] * vbx + ci[1] * vby + ci[2] * wb for ui, ci in zip(u, self.C,
+                                                                              strict=True)]
+            self.prev_z = z
         u_max = self.u_max
-        return [clip(b, w[0] * fbx + w[1] * fby + w[2] * w_t, -u_max, u_max) for w in self.W]
+        return [clip(b, ui, -u_max, u_max) for ui in u]

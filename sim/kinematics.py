@@ -93,6 +93,23 @@ def mapping_matrix(angles_deg, L: float, mapping: str) -> np.ndarray:
     n = len(d)
     if mapping == "projection":
         return np.column_stack([d, np.ones(n)])
-    if mapping == "decoupled":
+    if mapping in ("decoupled", "compensated"):
         return b_pinv(angles_deg, L) @ np.diag([n / 2.0, n / 2.0, n * L])
     raise ValueError(f"unknown mapping {mapping!r}")
+
+
+def damping_compensation(angles_deg, L: float, beta_over_alpha: float) -> np.ndarray:
+    """C, shape (N, 3), with U += C ν̂ in the ``compensated`` mapping.
+
+    The decoupled mapping makes the voltages' generalized force that of a symmetric
+    robot, but the back-EMF damping ``β B0 P0 ν`` stays asymmetric: on 0/110/-110 a
+    body-y speed v brings a torque ``-0.316 β L v``, which turns the robot on every
+    sideways move whatever the mapping. C cancels the difference between that damping
+    and the symmetric robot's ``β diag(N/2, N/2, N L²)``:
+    ``C = (β/α) B0⁺ (B0 P0 - diag(N/2, N/2, N L²))``, zero for a symmetric layout.
+    ν̂ is the camera's body-frame velocity (backward difference).
+    """
+    p0 = p_hat(angles_deg, L)
+    n = p0.shape[0]
+    sym = np.diag([n / 2.0, n / 2.0, n * L * L])
+    return beta_over_alpha * b_pinv(angles_deg, L) @ (p0.T @ p0 - sym)

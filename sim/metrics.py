@@ -28,6 +28,9 @@ DIVERGED = 100.0
 NO_STEP = 1e-9
 RISE = (0.1, 0.9)
 SETTLE = 0.02
+#: An error still oscillating in the last quarter of the run with at least this much of
+#: the previous quarter's amplitude is not decaying: unstable or a limit cycle.
+DECAY_RATIO = 0.7
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,7 @@ def _diverging(e: np.ndarray, tol: float) -> bool:
     if amp_last <= tol:
         return False
     crossings = int(np.count_nonzero(np.diff(np.signbit(e[-2 * q:]))))
-    return crossings >= 2 and amp_last >= 0.9 * float(np.max(np.abs(before)))
+    return crossings >= 2 and amp_last >= DECAY_RATIO * float(np.max(np.abs(before)))
 
 
 def effective_target(axis: str, y0: float, r: float) -> float:
@@ -169,7 +172,7 @@ def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
             amp_last = np.max(np.abs(err[:, -q:]), axis=1)
             amp_before = np.max(np.abs(err[:, -2 * q:-q]), axis=1)
             crossings = np.count_nonzero(np.diff(np.signbit(err[:, -2 * q:]), axis=1), axis=1)
-            osc = (amp_last > tol) & (crossings >= 2) & (amp_last >= 0.9 * amp_before)
+            osc = (amp_last > tol) & (crossings >= 2) & (amp_last >= DECAY_RATIO * amp_before)
         else:
             osc = np.zeros(B, dtype=bool)
     unstable = diverged | osc

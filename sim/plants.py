@@ -32,6 +32,9 @@ from .runout import hub_height
 
 #: Largest h·|rate| per RK4 step: keeps the step error far below a micrometre.
 RK4_STEP_BOUND = 0.2
+#: Largest h·(roller passing rate) per RK4 step with roller ripple on: the ripple is
+#: a fraction of a percent of the force, so a coarser bound resolves it well.
+RIPPLE_STEP_BOUND = 0.5
 
 
 def damping_matrix(config: Config, model: str | None = None) -> np.ndarray:
@@ -61,7 +64,12 @@ def rk4_steps(config: Config) -> int:
     A = damping_matrix(config, "exact" if config.plant.model == "pymunk" else None)
     fastest = float(np.max(np.abs(np.linalg.eigvals(A))))
     spin = config.motor.top_speed / config.robot.L  # [rad/s] top rotation rate
-    return max(1, math.ceil(config.controller.period * max(fastest, spin) / RK4_STEP_BOUND))
+    steps = math.ceil(config.controller.period * max(fastest, spin) / RK4_STEP_BOUND)
+    if config.plant.roller_ripple:  # rollers pass at n v / R [rad/s] of ripple phase
+        r = config.robot
+        rate = r.rollers * config.motor.top_speed / (r.wheel_radius_mm / 1000.0)
+        steps = max(steps, math.ceil(config.controller.period * rate / RIPPLE_STEP_BOUND))
+    return max(1, steps)
 
 
 class ModelPlant:
@@ -150,10 +158,11 @@ class PymunkPlant:
 
     The rollers are ideal: no force across a wheel. The per-wheel forces are summed
     into one force at the centre of mass and one torque (``P_oi x D_i = L``), which
-    is the same as applying each at its wheel point and three times cheaper in Python.
+    is the same as applying each at its wheel point and far cheaper in Python; the
+    Python force computation, not Chipmunk, is what a step costs.
     """
 
-    def __init__(self, config: Config) -> None:
+    def __init__(self, config: Config, fast: bool = True) -> None:
         import pymunk  # the exact model must not pay pymunk's import
 
         r = config.robot
@@ -183,8 +192,13 @@ class PymunkPlant:
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
         self.phi = [0.0] * self.n
+        p0 = np.column_stack([d, np.full(self.n, r.L)])  # P̂(0): rows [D_i, L]
+        # K ν = -β P0^T P0 ν: (F_bx, F_by, tau) of the back-EMF; G U = α P0^T U
+        self.K = [[float(v) for v in row] for row in -self.beta * p0.T @ p0]
+        self.G = [[float(v) for v in row] for row in self.alpha * p0.T]
         self.substeps = config.plant.substeps
         self.dt = config.controller.period / self.substeps
+        self._lib = _chipmunk_lib(self.body, self.space) if fast else None
 
     def pose(self) -> tuple[float, float, float]:
         p = self.body.position
@@ -198,11 +212,52 @@ class PymunkPlant:
         return list(self.phi)
 
     def advance(self, U: list[float]) -> None:
+        if self.ripple:
+            self._advance_ripple(U)
+            return
+        # Without ripple the summed wheel force is affine in the body velocity:
+        # (F_bx, F_by, tau / L)... = α P0^T U - β P0^T P0 ν, so no per-wheel loop is needed.
+        cos, sin = math.cos, math.sin
+        (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = self.K
+        g0, g1, g2 = (sum(row[i] * U[i] for i in range(self.n)) for row in self.G)
+        if self._lib is not None:
+            lib, b, sp, dt = self._lib, self.body._body, self.space._space, self.dt
+            get_v, get_w, get_a = lib.cpBodyGetVelocity, lib.cpBodyGetAngularVelocity, \
+                lib.cpBodyGetAngle
+            set_f, set_t, step = lib.cpBodySetForce, lib.cpBodySetTorque, lib.cpSpaceStep
+            for _ in range(self.substeps):
+                v = get_v(b)
+                vx, vy = v.x, v.y
+                w = get_w(b)
+                th = get_a(b)
+                c, s = cos(th), sin(th)
+                vbx, vby = c * vx + s * vy, -s * vx + c * vy
+                fx = g0 + k00 * vbx + k01 * vby + k02 * w
+                fy = g1 + k10 * vbx + k11 * vby + k12 * w
+                set_f(b, (c * fx - s * fy, s * fx + c * fy))
+                set_t(b, g2 + k20 * vbx + k21 * vby + k22 * w)
+                step(sp, dt)
+            return
+        body, step = self.body, self.space.step
+        for _ in range(self.substeps):
+            vx, vy = body.velocity
+            w = body.angular_velocity
+            th = body.angle
+            c, s = cos(th), sin(th)
+            vbx, vby = c * vx + s * vy, -s * vx + c * vy
+            fx = g0 + k00 * vbx + k01 * vby + k02 * w
+            fy = g1 + k10 * vbx + k11 * vby + k12 * w
+            body.force = (c * fx - s * fy, s * fx + c * fy)
+            body.torque = g2 + k20 * vbx + k21 * vby + k22 * w
+            step(self.dt)
+
+    def _advance_ripple(self, U: list[float]) -> None:
         body, step, dt = self.body, self.space.step, self.dt
         dx, dy, L, n = self.dx, self.dy, self.L, self.n
         aU = [self.alpha * u for u in U]
         beta, cos, sin = self.beta, math.cos, math.sin
         R, rollers, gap = self.wheel
+        phi = self.phi
         for _ in range(self.substeps):
             vx, vy = body.velocity
             w = body.angular_velocity
@@ -212,19 +267,37 @@ class PymunkPlant:
             fx = fy = ft = 0.0
             for i in range(n):
                 v = dx[i] * vbx + dy[i] * vby + L * w
-                if self.ripple:
-                    h = hub_height(self.phi[i], R, rollers, gap, cos=cos)
-                    k = R / h
-                    f = k * (aU[i] - beta * k * v)
-                    self.phi[i] += v * 1000.0 / h * dt
-                else:
-                    f = aU[i] - beta * v
+                h = hub_height(phi[i], R, rollers, gap, cos=cos)
+                k = R / h
+                f = k * (aU[i] - beta * k * v)
+                phi[i] += v * 1000.0 / h * dt
                 fx += dx[i] * f
                 fy += dy[i] * f
                 ft += f
             body.force = (c * fx - s * fy, s * fx + c * fy)
             body.torque = L * ft
             step(dt)
+
+
+def _chipmunk_lib(body, space):
+    """Chipmunk's C functions behind pymunk's properties, or None if this pymunk differs.
+
+    pymunk's Python wrappers (Vec2d construction, property checks, Space.step's
+    bookkeeping for callbacks we do not use) cost about 2 µs of the 3 µs a step takes;
+    calling the same C functions directly makes a response about twice as fast. The
+    tests hold the two paths to the same result; any other pymunk falls back.
+    """
+    try:
+        from pymunk._chipmunk import lib
+
+        names = ("cpBodyGetVelocity", "cpBodyGetAngularVelocity", "cpBodyGetAngle",
+                 "cpBodySetForce", "cpBodySetTorque", "cpSpaceStep")
+        if not all(hasattr(lib, n) for n in names):
+            return None
+        body._body, space._space  # noqa: B018 - the handles the C functions need
+        return lib
+    except (ImportError, AttributeError):
+        return None
 
 
 def make_plant(config: Config):
