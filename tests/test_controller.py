@@ -10,7 +10,6 @@ import pytest
 from sim import simulate
 from sim.controller import PDController
 from sim.kinematics import b_matrix, drive_directions
-
 from tests.helpers import cfg
 
 

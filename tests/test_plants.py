@@ -13,7 +13,6 @@ from sim.dynamics import SolveIvpPlant, world_accel
 from sim.kinematics import mapping_matrix
 from sim.plants import ModelPlant, damping_matrix
 from sim.simulate import Camera, _run
-
 from tests.helpers import cfg
 
 OPEN_LOOP = [6.0, -4.0, 2.5]

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from sim import ConfigError, simulate, simulate_batch, with_gains
-
 from tests.helpers import cfg
 
 

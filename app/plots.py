@@ -1,0 +1,119 @@
+"""Turn simulation results into uPlot data and series (pure functions, no viser calls).
+
+Every plot's x axis is seconds (``time: False``), not clock time. A pinned reference
+response is drawn as grey dashed ghost traces; where there is none the ghost series
+is hidden.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.config import RobotConfig
+from sim.runout import runout_mm
+from sim.simulate import SimResult
+
+AXIS_LABEL = {"x": "x [m]", "y": "y [m]", "theta": "θ [rad]"}
+AXIS_COLOR = {"x": "#1f77b4", "y": "#2ca02c", "theta": "#d62728"}
+WHEEL_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+GHOST = "rgba(120, 120, 120, 0.75)"
+SETPOINT = "#444444"
+SPEC = "rgba(230, 130, 0, 0.9)"
+ROLLER_RANGE = range(6, 41)
+SECONDS = {"x": {"time": False}}
+
+
+@dataclass(frozen=True)
+class PlotData:
+    data: tuple[np.ndarray, ...]
+    series: tuple[dict, ...]
+
+
+def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
+    """A reference trace on the current time grid, held at its last value past its end
+    (a shown uPlot series must hold no NaN)."""
+    column = np.where(np.isfinite(column), column, 0.0)
+    return np.interp(t, ref.t, column)
+
+
+def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
+              spec: tuple[float, float] | None = None) -> PlotData:
+    """Response of one axis with its set point, the reference ghost and spec lines.
+
+    ``spec`` = (lower, upper) horizontal lines (e.g. the overshoot ceiling), optional.
+    """
+    j = ("x", "y", "theta").index(axis)
+    t = result.t
+    target = result.config.step.target[j]
+    if axis == "theta":  # the controller goes the short way; show that set point
+        start = result.config.step.start[j]
+        target = start + math.atan2(math.sin(target - start), math.cos(target - start))
+    y = np.where(np.isfinite(result.pose[:, j]), result.pose[:, j], 0.0)
+    ghost = _resample(reference, t, reference.pose[:, j]) if reference is not None else y
+    lo = np.full_like(t, spec[0] if spec else target)
+    hi = np.full_like(t, spec[1] if spec else target)
+    series = (
+        {"label": "t [s]"},
+        {"label": AXIS_LABEL[axis], "stroke": AXIS_COLOR[axis], "width": 2},
+        {"label": "set point", "stroke": SETPOINT, "width": 1, "dash": (6, 4)},
+        {"label": "reference", "stroke": GHOST, "width": 1.5, "dash": (3, 3),
+         "show": reference is not None},
+        {"label": "spec low", "stroke": SPEC, "width": 1, "dash": (2, 4), "show": bool(spec)},
+        {"label": "spec high", "stroke": SPEC, "width": 1, "dash": (2, 4), "show": bool(spec)},
+    )
+    return PlotData((t, y, np.full_like(t, target), ghost, lo, hi), series)
+
+
+def voltage_plot(result: SimResult) -> PlotData:
+    """Wheel voltages with the ±supply limits."""
+    t = result.t
+    u_max = result.config.motor.u_max
+    n = result.u.shape[1]
+    series = [{"label": "t [s]"}]
+    data = [t]
+    for i in range(n):
+        series.append({"label": f"U{i + 1} [V]", "stroke": WHEEL_COLORS[i % 6], "width": 1.5})
+        data.append(result.u[:, i])
+    series += [{"label": "+supply", "stroke": SETPOINT, "width": 1, "dash": (6, 4)},
+               {"label": "-supply", "stroke": SETPOINT, "width": 1, "dash": (6, 4)}]
+    data += [np.full_like(t, u_max), np.full_like(t, -u_max)]
+    return PlotData(tuple(data), tuple(series))
+
+
+def runout_table(robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Roller counts that leave room for a roller, and the paper's run-out [mm] for each."""
+    counts = [k for k in ROLLER_RANGE
+              if math.pi / k - robot.half_gap_mm / robot.wheel_radius_mm > 0]
+    values = [runout_mm(robot.wheel_radius_mm, k, robot.half_gap_mm) for k in counts]
+    return np.array(counts, dtype=float), np.array(values)
+
+
+def runout_plot(robot: RobotConfig) -> PlotData:
+    """Run-out against roller count, the current count marked, and the paper's 12 and 22.
+
+    The markers are the same curve drawn as points only at chosen indices (uPlot's
+    ``points.filter``): a shown series must hold no NaN, or uPlot loses its range.
+    """
+    n, values = runout_table(robot)
+    current = tuple(int(i) for i in np.nonzero(n == robot.rollers)[0])
+    paper = tuple(int(i) for i in np.nonzero((n == 12) | (n == 22))[0])
+    series = (
+        {"label": "rollers"},
+        {"label": "run-out [mm]", "stroke": "#1f77b4", "width": 2, "points": {"show": False}},
+        {"label": f"current ({robot.rollers})", "stroke": "#d62728", "width": 0,
+         "points": {"show": True, "size": 14, "fill": "#d62728", "stroke": "#d62728",
+                    "filter": current}},
+        {"label": "paper: 12 → 22", "stroke": "#ff7f0e", "width": 0,
+         "points": {"show": True, "size": 9, "fill": "#ffffff", "stroke": "#ff7f0e",
+                    "width": 2, "filter": paper}},
+    )
+    return PlotData((n, values, values, values), series)
+
+
+def fmt(v: float | None, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return f"{v:.{digits}g}"

@@ -1,0 +1,175 @@
+"""The 3D view of one session: the robot drawn from its geometry, start and target,
+the path, and a playback of the response.
+
+Nodes are created once and then moved (``.position`` / ``.wxyz``); the robot's own
+nodes are rebuilt only when its geometry changes.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from sim.config import RobotConfig
+from sim.kinematics import drive_directions, wheel_positions
+from sim.simulate import SimResult
+
+WHEEL_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
+                (148, 103, 189), (140, 86, 75))
+FPS = 25.0
+
+
+def yaw_quat(theta: float) -> tuple[float, float, float, float]:
+    """wxyz of a rotation by theta about +z."""
+    return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
+
+
+def quat_yaw(wxyz) -> float:
+    w, x, y, z = (float(v) for v in wxyz)
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class RobotScene:
+    def __init__(self, scene, on_target: Callable[[float, float, float], None]) -> None:
+        self.scene = scene
+        scene.set_up_direction("+z")
+        scene.add_grid("/field", width=4.0, height=4.0, plane="xy", cell_size=0.1,
+                       section_size=0.5, position=(0.0, 0.0, -0.001))
+        self.robot = scene.add_frame("/robot", show_axes=False)
+        self.start = scene.add_frame("/start", axes_length=0.08, axes_radius=0.004)
+        self.target = scene.add_transform_controls(
+            "/target", scale=0.3, active_axes=(True, True, False), disable_sliders=True,
+            depth_test=False)
+        scene.add_cylinder("/target/ghost", radius=0.09, height=0.005, color=(255, 160, 0),
+                           opacity=0.35, position=(0.0, 0.0, 0.003))
+        scene.add_line_segments("/target/heading", points=np.array([[[0, 0, 0.006],
+                                                                    [0.12, 0, 0.006]]]),
+                                colors=(255, 140, 0), line_width=3.0)
+        self._path = None
+        self._ref_path = None
+        self._geometry: tuple | None = None
+        self._robot_nodes: list = []
+        self._on_target = on_target
+        self._dragging = False
+
+        @self.target.on_update
+        def _(event) -> None:
+            if getattr(event, "phase", "end") == "start":
+                self._dragging = True
+            if getattr(event, "phase", "end") != "end":
+                return
+            self._dragging = False
+            x, y, _ = (float(v) for v in self.target.position)
+            self._on_target(x, y, quat_yaw(self.target.wxyz))
+
+        self._result: SimResult | None = None
+        self._play_from = 0.0
+        self._wake = threading.Event()
+        self._closed = False
+        self._player = threading.Thread(target=self._play_loop, daemon=True, name="playback")
+        self._player.start()
+
+    # -- geometry ----------------------------------------------------------------------
+    def _build_robot(self, robot: RobotConfig) -> None:
+        key = (robot.wheel_angles_deg, robot.L, robot.body_radius, robot.wheel_radius_mm)
+        if key == self._geometry:
+            return
+        self._geometry = key
+        for node in self._robot_nodes:
+            node.remove()
+        s = self.scene
+        R = robot.wheel_radius_mm / 1000.0
+        nodes = [s.add_cylinder("/robot/body", radius=robot.body_radius, height=0.04,
+                                color=(90, 100, 120), opacity=0.45,
+                                position=(0.0, 0.0, R + 0.01))]
+        nodes.append(s.add_line_segments(
+            "/robot/heading", points=np.array([[[0, 0, R + 0.035],
+                                                [robot.body_radius + 0.05, 0, R + 0.035]]]),
+            colors=(220, 30, 30), line_width=4.0))
+        P = wheel_positions(robot.wheel_angles_deg, robot.L)
+        D = drive_directions(robot.wheel_angles_deg)
+        for i, (p, d) in enumerate(zip(P, D, strict=True)):
+            a = math.radians(robot.wheel_angles_deg[i])
+            color = WHEEL_COLORS[i % len(WHEEL_COLORS)]
+            nodes.append(s.add_box(f"/robot/wheel{i}", dimensions=(0.016, 2 * R, 2 * R),
+                                   color=color, position=(p[0], p[1], R), wxyz=yaw_quat(a)))
+            tip = p + 0.06 * d
+            nodes.append(s.add_line_segments(
+                f"/robot/drive{i}", points=np.array([[[p[0], p[1], 2 * R + 0.005],
+                                                      [tip[0], tip[1], 2 * R + 0.005]]]),
+                colors=color, line_width=3.0))
+        self._robot_nodes = nodes
+
+    def _lines(self, xy: np.ndarray, z: float) -> np.ndarray:
+        pts = np.column_stack([xy, np.full(len(xy), z)])
+        return np.stack([pts[:-1], pts[1:]], axis=1)
+
+    # -- updates -----------------------------------------------------------------------
+    def show(self, result: SimResult, reference: SimResult | None = None) -> None:
+        """Draw a new result and play it back from the start."""
+        cfg = result.config
+        self._build_robot(cfg.robot)
+        sx, sy, st = cfg.step.start
+        self.start.position = (sx, sy, 0.0)
+        self.start.wxyz = yaw_quat(st)
+        if not self._dragging:
+            tx, ty, tt = cfg.step.target
+            self.target.position = (tx, ty, 0.0)
+            self.target.wxyz = yaw_quat(tt)
+        xy = np.asarray(result.pose[:, :2], dtype=float)
+        if np.all(np.isfinite(xy)) and len(xy) > 1:
+            if self._path is None:
+                self._path = self.scene.add_line_segments("/path", self._lines(xy, 0.002),
+                                                          colors=(31, 119, 180),
+                                                          line_width=2.5)
+            else:
+                self._path.points = self._lines(xy, 0.002)
+        if reference is not None:
+            rxy = np.asarray(reference.pose[:, :2], dtype=float)
+            if self._ref_path is None:
+                self._ref_path = self.scene.add_line_segments(
+                    "/reference_path", self._lines(rxy, 0.001), colors=(150, 150, 150),
+                    line_width=1.5)
+            else:
+                self._ref_path.points = self._lines(rxy, 0.001)
+                self._ref_path.visible = True
+        elif self._ref_path is not None:
+            self._ref_path.visible = False
+        self.replay(result)
+
+    def replay(self, result: SimResult | None = None) -> None:
+        if result is not None:
+            self._result = result
+        self._play_from = time.monotonic()
+        self._wake.set()
+
+    def _pose_at(self, k: int) -> None:
+        x, y, th = (float(v) for v in self._result.pose[k])
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(th):
+            self.robot.position = (x, y, 0.0)
+            self.robot.wxyz = yaw_quat(th)
+
+    def _play_loop(self) -> None:
+        while not self._closed:
+            self._wake.wait()
+            self._wake.clear()
+            while not self._closed and self._result is not None:
+                r = self._result
+                elapsed = time.monotonic() - self._play_from
+                k = min(len(r.t) - 1, int(elapsed / (r.t[1] - r.t[0])) if len(r.t) > 1 else 0)
+                try:
+                    self._pose_at(k)
+                except Exception:  # the client went away mid-frame
+                    return
+                if k >= len(r.t) - 1:
+                    break
+                if self._wake.wait(1.0 / FPS):  # a new result: restart at once
+                    self._wake.clear()
+
+    def close(self) -> None:
+        self._closed = True
+        self._wake.set()

@@ -1,0 +1,244 @@
+"""One tuning session per browser tab.
+
+Built in ``server.on_client_connect`` from ``client.gui`` and ``client.scene``, so two
+people tuning at once never share a slider, a plot or a result. Callbacks only build a
+new :class:`~sim.config.Config` from the panels and hand it to the session's
+:class:`~app.worker.LatestWins`; the worker simulates and pushes the plots, metrics
+and scene in one ``client.atomic()`` update.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+
+import viser
+
+from sim.config import Config
+from sim.errors import OmnitunerError
+from sim.presets import DEFAULT_PRESET, load_preset
+from sim.simulate import SimResult, simulate
+
+from .panels import ControllerPanel, MotorPanel, PlantPanel, RobotPanel, StepPanel
+from .plots import SECONDS, axis_plot, runout_plot, voltage_plot
+from .scene import RobotScene
+from .tables import metrics_table, status_line
+from .worker import LatestWins
+
+PLOT_ASPECT = 2.6
+
+
+@dataclass(frozen=True)
+class View:
+    """What one simulation request produced."""
+
+    config: Config
+    result: SimResult
+    seq: int
+
+
+class TuningSession:
+    def __init__(self, client: viser.ClientHandle, preset: str = DEFAULT_PRESET) -> None:
+        self.client = client
+        self.preset_name = preset
+        self.preset_config = load_preset(preset)
+        self._suspend = 0
+        self._seq = 0
+        self._lock = threading.Lock()
+        self.current: View | None = None  # last good view on screen
+        self.reference: View | None = None
+        self.error: str | None = None
+        gui = client.gui
+
+        gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        gui.add_markdown("**omnituner** · PD tuning of the asymmetric omni robot of "
+                         "Safavi et al. (2005)")
+        self.controller = ControllerPanel(gui, self.changed)
+        self.robot = RobotPanel(gui, self.changed)
+        self.motor = MotorPanel(gui, self.changed, self._bulk)
+        self.motor.wheel_radius_mm = lambda: float(self.robot.radius.value)
+        self.motor.apply.on_click(lambda _e: self._use_catalogue())
+        self.plant = PlantPanel(gui, self.changed)
+        self.step = StepPanel(gui, self.changed)
+        self.step.actions.on_click(lambda e: self._action(e.target.value))
+
+        self._build_plots(gui)
+        self.scene = RobotScene(client.scene, self._target_dropped)
+        client.camera.position = (0.3, -0.55, 0.55)
+        client.camera.look_at = (0.25, 0.15, 0.0)
+        self.worker = LatestWins(self._compute, self._deliver, self._failed,
+                                 name=f"session-{client.client_id}")
+        self._show_config(self.preset_config)
+        self.changed()
+
+    # -- layout ------------------------------------------------------------------------
+    def _build_plots(self, gui) -> None:
+        self.panel = gui.add_panel()
+        first = simulate(replace(self.preset_config,
+                                 plant=replace(self.preset_config.plant, model="exact")))
+        with self.panel.add_tab("Response", viser.Icon.CHART_LINE):
+            self.status = gui.add_html(status_line(first))
+            self.metrics = gui.add_html(metrics_table(first))
+            with gui.add_folder("Compare"):
+                self.compare = gui.add_button_group("Reference", ("Pin current", "Clear"))
+                self.compare_note = gui.add_markdown("No reference pinned.")
+            self.compare.on_click(lambda e: self._compare(e.target.value))
+            self.axis_plots = {}
+            for axis in ("x", "y", "theta"):
+                p = axis_plot(first, axis)
+                self.axis_plots[axis] = gui.add_uplot(
+                    p.data, p.series, title=f"{axis if axis != 'theta' else 'θ'} step response",
+                    scales=SECONDS, aspect=PLOT_ASPECT)
+        with self.panel.add_tab("Wheels", viser.Icon.ENGINE):
+            p = voltage_plot(first)
+            self.voltage_plot = gui.add_uplot(p.data, p.series, title="Wheel voltages U_i [V]",
+                                              scales=SECONDS, aspect=PLOT_ASPECT)
+            p = runout_plot(first.config.robot)
+            self.runout_plot = gui.add_uplot(p.data, p.series,
+                                             title="Run-out against roller count [mm]",
+                                             scales={"x": {"time": False}}, aspect=PLOT_ASPECT)
+            self.runout_note = gui.add_markdown(self._runout_text(first.config))
+        gui.main_panel.dock_left()
+        gui.main_panel.set_width(400)
+        self.panel.dock_right()
+        self.panel.set_width(640)
+
+    @staticmethod
+    def _runout_text(config: Config) -> str:
+        from sim.runout import runout_mm
+
+        r = config.robot
+        now = runout_mm(r.wheel_radius_mm, r.rollers, r.half_gap_mm)
+        return (f"Run-out at **{r.rollers} rollers**: **{now:.3f} mm** on R = "
+                f"{r.wheel_radius_mm:g} mm, c = {r.half_gap_mm:g} mm. Formula of eqs. (1)-(5), "
+                "flat-chord rollers. The paper went from 12 rollers (≈1 mm) to 22 "
+                "(0.08-0.1 mm); no single R gives both figures.")
+
+    # -- changes -----------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _bulk_update(self) -> Iterator[None]:
+        """Set many widgets without a request per widget; one request at the end."""
+        with self._lock:
+            self._suspend += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._suspend -= 1
+        self.changed()
+
+    def _bulk(self, fn) -> None:
+        with self._bulk_update():
+            fn()
+
+    def _show_config(self, config: Config) -> None:
+        with self._lock:
+            self._suspend += 1
+        try:
+            self.controller.show(config.controller)
+            self.robot.show(config.robot)
+            self.motor.show(config.motor)
+            self.plant.show(config.plant)
+            self.step.show(config.step)
+        finally:
+            with self._lock:
+                self._suspend -= 1
+
+    def build_config(self) -> Config:
+        return Config(robot=self.robot.value(), motor=self.motor.value(),
+                      controller=self.controller.value(), plant=self.plant.value(),
+                      step=self.step.value())
+
+    def changed(self) -> None:
+        """A widget changed: validate the settings and queue a simulation."""
+        with self._lock:
+            if self._suspend:
+                return
+            self._seq += 1
+            seq = self._seq
+        try:
+            config = self.build_config()
+        except OmnitunerError as exc:
+            self._show_error(str(exc))
+            return
+        self.worker.submit((seq, config))
+
+    def _use_catalogue(self) -> None:
+        try:
+            motor = self.motor.from_catalogue()
+        except OmnitunerError as exc:
+            self._show_error(str(exc))
+            return
+        with self._bulk_update():
+            self.motor.show(motor)
+
+    def _action(self, which: str) -> None:
+        if which == "Replay" and self.current is not None:
+            self.scene.replay(self.current.result)
+        elif which == "Reset to preset":
+            with self._bulk_update():
+                self._show_config(self.preset_config)
+
+    def _target_dropped(self, x: float, y: float, theta: float) -> None:
+        with self._bulk_update():
+            self.step.set_target(x, y, theta)
+
+    def _compare(self, which: str) -> None:
+        if which == "Pin current" and self.current is not None:
+            self.reference = self.current
+            c = self.current.config.controller
+            self.compare_note.content = (
+                f"Reference: position Kp {c.position.kp:g}, Kd {c.position.kd:g}; heading Kp "
+                f"{c.heading.kp:g}, Kd {c.heading.kd:g}; {c.mapping}; plant "
+                f"{self.current.config.plant.model}. Grey dashed traces; (±) in the table.")
+        elif which == "Clear":
+            self.reference = None
+            self.compare_note.content = "No reference pinned."
+        if self.current is not None:
+            self._render(self.current)
+
+    # -- worker side -------------------------------------------------------------------
+    def _compute(self, request: tuple[int, Config]) -> View:
+        seq, config = request
+        return View(config=config, result=simulate(config), seq=seq)
+
+    def _deliver(self, request, view: View) -> None:
+        self.current = view
+        self.error = None
+        self._render(view)
+
+    def _failed(self, request, exc: BaseException) -> None:
+        msg = str(exc) if isinstance(exc, OmnitunerError) else \
+            f"simulation failed: {exc.__class__.__name__}: {exc}"
+        self._show_error(msg)
+
+    def _show_error(self, message: str) -> None:
+        self.error = message
+        result = self.current.result if self.current is not None else None
+        self.status.content = status_line(result, message)
+
+    def _render(self, view: View) -> None:
+        result = view.result
+        ref = self.reference.result if self.reference is not None else None
+        with self.client.atomic():
+            self.status.content = status_line(result, self.error)
+            self.metrics.content = metrics_table(result, ref)
+            for axis, handle in self.axis_plots.items():
+                p = axis_plot(result, axis, ref)
+                handle.series = p.series
+                handle.data = p.data
+            p = voltage_plot(result)
+            if len(self.voltage_plot.series) != len(p.series):
+                self.voltage_plot.series = p.series
+            self.voltage_plot.data = p.data
+            p = runout_plot(result.config.robot)
+            self.runout_plot.series = p.series
+            self.runout_plot.data = p.data
+            self.runout_note.content = self._runout_text(result.config)
+            self.scene.show(result, ref)
+
+    def close(self) -> None:
+        self.worker.close()
+        self.scene.close()

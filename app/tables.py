@@ -1,0 +1,91 @@
+"""HTML for the metrics table and the status line (pure functions).
+
+Cells carry ``data-metric="axis.name"`` and the raw value in ``data-value`` so that
+tests and benchmarks can read them without parsing the formatting.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+
+from sim.simulate import SimResult
+
+COLUMNS = (
+    ("rise_time", "rise [s]"),
+    ("settling_time", "settling [s]"),
+    ("overshoot_pct", "overshoot [%]"),
+    ("peak", "peak"),
+    ("steady_state_error", "ss error"),
+    ("coupling", "coupling"),
+)
+UNIT = {"x": "m", "y": "m", "theta": "rad"}
+
+_STYLE = (
+    "<style>"
+    ".ot-metrics{border-collapse:collapse;width:100%;font-size:0.8em;"
+    "font-variant-numeric:tabular-nums}"
+    ".ot-metrics th,.ot-metrics td{padding:2px 5px;text-align:right;"
+    "border-bottom:1px solid rgba(128,128,128,0.25)}"
+    ".ot-metrics th:first-child,.ot-metrics td:first-child{text-align:left}"
+    ".ot-metrics .delta{color:#777;font-size:0.9em}"
+    ".ot-status{padding:6px 10px;border-radius:6px;font-weight:600;font-size:0.9em}"
+    ".ot-ok{background:#e6f4ea;color:#1e6b34}"
+    ".ot-bad{background:#fdecea;color:#a4161a}"
+    ".ot-err{background:#fff4e5;color:#8a4b00;font-weight:500}"
+    "</style>"
+)
+
+
+def _num(v: float | None) -> str:
+    if v is None or not math.isfinite(v):
+        return "–"
+    if v != 0 and (abs(v) < 1e-3 or abs(v) >= 1e4):
+        return f"{v:.2e}"
+    return f"{v:.4g}"
+
+
+def _value_attr(v: float | None) -> str:
+    return "" if v is None or not math.isfinite(v) else repr(float(v))
+
+
+def metrics_table(result: SimResult, reference: SimResult | None = None) -> str:
+    """Per-axis metrics; with a reference, each cell also shows the change against it."""
+    head = "".join(f"<th>{html.escape(label)}</th>" for _, label in COLUMNS)
+    rows = []
+    for axis, m in result.metrics.items():
+        d = m.to_dict()
+        ref = reference.metrics[axis].to_dict() if reference is not None else None
+        cells = []
+        for key, _ in COLUMNS:
+            v = d[key]
+            text = _num(v)
+            if ref is not None and v is not None and ref[key] is not None:
+                delta = v - ref[key]
+                text += f' <span class="delta">({"+" if delta >= 0 else ""}{_num(delta)})</span>'
+            cells.append(f'<td data-metric="{axis}.{key}" data-value="{_value_attr(v)}">'
+                         f"{text}</td>")
+        label = "θ" if axis == "theta" else axis
+        rows.append(f'<tr><td>{label} [{UNIT[axis]}]</td>{"".join(cells)}'
+                    f'<td data-metric="{axis}.status">{html.escape(m.status)}</td></tr>')
+    return (f'{_STYLE}<table class="ot-metrics" id="ot-metrics"><thead><tr><th>axis</th>{head}'
+            f"<th>status</th></tr></thead><tbody>{''.join(rows)}</tbody></table>")
+
+
+def status_line(result: SimResult | None, error: str | None = None,
+                model_note: str = "") -> str:
+    """Stable / unstable, and the last error (the last good result stays on screen)."""
+    parts = [_STYLE]
+    if result is not None:
+        if result.stable:
+            parts.append('<div class="ot-status ot-ok" id="ot-status" data-stable="true">'
+                         f"● stable{html.escape(model_note)}</div>")
+        else:
+            bad = [a for a, m in result.metrics.items() if m.status == "unstable"]
+            parts.append('<div class="ot-status ot-bad" id="ot-status" data-stable="false">'
+                         f"● UNSTABLE ({', '.join(bad)}){html.escape(model_note)}</div>")
+    if error:
+        parts.append('<div class="ot-status ot-err" id="ot-error" style="margin-top:4px">'
+                     f"⚠ {html.escape(error)}<br><small>The plots show the last valid "
+                     "settings.</small></div>")
+    return "".join(parts)
