@@ -20,7 +20,11 @@ from sim.simulate import SimResult
 
 WHEEL_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
                 (148, 103, 189), (140, 86, 75))
-FPS = 25.0
+FPS = 20.0
+#: Playback starts once the settings have rested this long [s]: while a person drags a
+#: slider the plots update at once and the robot simply shows its final pose, and a
+#: (software-rendered) animation never competes with the plot updates.
+PLAY_DELAY = 0.6
 
 
 def yaw_quat(theta: float) -> tuple[float, float, float, float]:
@@ -139,12 +143,14 @@ class RobotScene:
                 self._ref_path.visible = True
         elif self._ref_path is not None:
             self._ref_path.visible = False
-        self.replay(result)
+        self._result = result
+        self._pose_at(len(result.t) - 1)
+        self.replay(result, delay=PLAY_DELAY)
 
-    def replay(self, result: SimResult | None = None) -> None:
+    def replay(self, result: SimResult | None = None, delay: float = 0.0) -> None:
         if result is not None:
             self._result = result
-        self._play_from = time.monotonic()
+        self._play_from = time.monotonic() + delay
         self._wake.set()
 
     def _pose_at(self, k: int) -> None:
@@ -160,6 +166,10 @@ class RobotScene:
             while not self._closed and self._result is not None:
                 r = self._result
                 elapsed = time.monotonic() - self._play_from
+                if elapsed < 0:  # not rested yet: wait, or restart on a newer result
+                    if self._wake.wait(-elapsed):
+                        self._wake.clear()
+                    continue
                 k = min(len(r.t) - 1, int(elapsed / (r.t[1] - r.t[0])) if len(r.t) > 1 else 0)
                 try:
                     self._pose_at(k)

@@ -48,6 +48,8 @@ def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = N
         raise OmnitunerError(f"--port must be between 1 and 65535 (got {port})")
     import viser
 
+    # python-control takes about 2 s to import; do it now, not in the first tab's session
+    threading.Thread(target=lambda: __import__("control"), daemon=True).start()
     try:
         server = viser.ViserServer(host=host, port=port, verbose=False, label="omnituner")
     except OSError as exc:

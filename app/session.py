@@ -225,20 +225,29 @@ class TuningSession:
         with self.client.atomic():
             self.status.content = status_line(result, self.error)
             self.metrics.content = metrics_table(result, ref)
+            # uPlot rebuilds a chart whose series change: only send series when they do
             for axis, handle in self.axis_plots.items():
-                p = axis_plot(result, axis, ref)
-                handle.series = p.series
-                handle.data = p.data
-            p = voltage_plot(result)
-            if len(self.voltage_plot.series) != len(p.series):
-                self.voltage_plot.series = p.series
-            self.voltage_plot.data = p.data
-            p = runout_plot(result.config.robot)
-            self.runout_plot.series = p.series
-            self.runout_plot.data = p.data
+                _update_plot(handle, axis_plot(result, axis, ref))
+            _update_plot(self.voltage_plot, voltage_plot(result))
+            _update_plot(self.runout_plot, runout_plot(result.config.robot))
             self.runout_note.content = self._runout_text(result.config)
             self.scene.show(result, ref)
 
     def close(self) -> None:
         self.worker.close()
         self.scene.close()
+
+
+def _update_plot(handle, plot) -> None:
+    if tuple(handle.series) != tuple(plot.series):
+        handle.series = plot.series
+    if not _same_data(handle.data, plot.data):
+        handle.data = plot.data
+
+
+def _same_data(a, b) -> bool:
+    import numpy as np
+
+    return len(a) == len(b) and all(
+        x.shape == y.shape and np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b,
+                                                                                   strict=True))

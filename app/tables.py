@@ -16,16 +16,16 @@ COLUMNS = (
     ("settling_time", "settling [s]"),
     ("overshoot_pct", "overshoot [%]"),
     ("peak", "peak"),
-    ("steady_state_error", "ss error"),
+    ("steady_state_error", "ss err"),
     ("coupling", "coupling"),
 )
 UNIT = {"x": "m", "y": "m", "theta": "rad"}
 
 _STYLE = (
     "<style>"
-    ".ot-metrics{border-collapse:collapse;width:100%;font-size:0.8em;"
+    ".ot-metrics{border-collapse:collapse;width:100%;font-size:0.76em;"
     "font-variant-numeric:tabular-nums}"
-    ".ot-metrics th,.ot-metrics td{padding:2px 5px;text-align:right;"
+    ".ot-metrics th,.ot-metrics td{padding:2px 3px;text-align:right;"
     "border-bottom:1px solid rgba(128,128,128,0.25)}"
     ".ot-metrics th:first-child,.ot-metrics td:first-child{text-align:left}"
     ".ot-metrics .delta{color:#777;font-size:0.9em}"

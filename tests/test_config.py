@@ -22,6 +22,7 @@ from sim import (
     to_dict,
 )
 from sim.config import override_keys
+from sim.presets import builtin_dir
 
 
 def test_defaults_are_the_paper_robot():
@@ -118,7 +119,7 @@ def test_builtin_presets():
 
 def test_preset_files_are_data_and_are_checked(tmp_path):
     good = tmp_path / "mine.json"
-    doc = json.loads(open(load_preset.__globals__["builtin_dir"]() / "robopersia-2005.json").read())
+    doc = json.loads((builtin_dir() / "robopersia-2005.json").read_text())
     doc["config"]["controller"]["position"]["kp"] = 42
     good.write_text(json.dumps(doc))
     assert load_preset(str(good)).controller.position.kp == 42

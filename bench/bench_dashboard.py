@@ -1,0 +1,160 @@
+"""Benchmark of the dashboard: gain change in the page to updated metrics on screen.
+
+Starts the real server, opens it in Debian's Chromium through Playwright, and changes
+position Kp through the page's number box, ``--changes`` times. Each latency runs, in
+the page's own clock, from the ``input`` event of the box to the moment the metrics
+cell shows the value this process computes for that Kp with ``sim`` (so a stale or
+wrong update is never counted). Then the same with ``--tabs`` tabs open, each changing
+its own gains at once. Reports median and 95th percentile.
+
+    python bench/bench_dashboard.py [--changes 30] [--tabs 5] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sim import load_preset, simulate, with_gains  # noqa: E402
+from tests.browser.conftest import CHROMIUM_FLAGS, Server, chromium_path  # noqa: E402
+
+WATCH = """
+([key]) => {
+  window.__ot = {t0: null, t1: null, expect: null};
+  const box = [...document.querySelectorAll('label')]
+      .find(l => l.textContent.replace(/\\s/g, '').startsWith('PositionKp'))
+      .closest('.mantine-Flex-root').querySelector('input:not([type=hidden])');
+  window.__otBox = box;
+  box.addEventListener('input', () => { window.__ot.t0 = performance.now(); }, true);
+  new MutationObserver(() => {
+    const cell = document.querySelector(`[data-metric="${key}"]`);
+    if (cell && window.__ot.t1 === null && window.__ot.t0 !== null &&
+        cell.getAttribute('data-value') === window.__ot.expect) {
+      window.__ot.t1 = performance.now();
+    }
+  }).observe(document.body, {subtree: true, childList: true, attributes: true,
+                             characterData: true});
+}
+"""
+
+KEY = "x.overshoot_pct"
+VIEWPORT = {"width": 1600, "height": 1000}
+
+
+def expected(kp: float) -> str:
+    m = simulate(with_gains(load_preset("robopersia-2005"), "position", kp, 4.0)).metrics["x"]
+    return repr(float(m.overshoot_pct))
+
+
+def measure(page, kp: float, want: str, timeout: float = 20.0) -> float:
+    page.evaluate("(v) => { window.__ot.t0 = null; window.__ot.t1 = null; "
+                  "window.__ot.expect = v; }", want)
+    box = page.locator("label", has_text="Position Kp [V/m]").first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator(
+        "input:not([type=hidden])").first
+    box.fill(f"{kp:g}")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        r = page.evaluate("() => window.__ot")
+        if r["t1"] is not None and r["t0"] is not None:
+            return (r["t1"] - r["t0"]) / 1000.0
+        time.sleep(0.005)
+    raise RuntimeError(f"metrics did not show Kp {kp:g} within {timeout:g} s")
+
+
+def open_tab(context, url: str):
+    page = context.new_page()
+    page.goto(url)
+    page.wait_for_selector(f'[data-metric="{KEY}"]', timeout=60_000)
+    page.evaluate(WATCH, [KEY])
+    return page
+
+
+def pct(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, round(q * (len(s) - 1))))]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--changes", type=int, default=30)
+    ap.add_argument("--tabs", type=int, default=5)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    path = chromium_path()
+    if path == "":
+        print("no Chromium found (apt-get install chromium)", file=sys.stderr)
+        return 2
+    from playwright.sync_api import sync_playwright
+
+    kps = [40.0 + 2.5 * i for i in range(args.changes)]
+    want = {kp: expected(kp) for kp in kps}
+    server = Server()
+    out: dict[str, float | int] = {"changes": args.changes, "tabs": args.tabs}
+    try:
+        with sync_playwright() as p:
+            launch = {"args": CHROMIUM_FLAGS}
+            if path:
+                launch["executable_path"] = path
+            browser = p.chromium.launch(**launch)
+            ctx = browser.new_context(viewport=VIEWPORT)
+            page = open_tab(ctx, server.url)
+            measure(page, 61.0, expected(61.0))  # warm up
+            one = [measure(page, kp, want[kp]) for kp in kps]
+            out["one_tab_median_ms"] = statistics.median(one) * 1e3
+            out["one_tab_p95_ms"] = pct(one, 0.95) * 1e3
+            ctx.close()
+
+            # N tabs, each in its own browser context (its own renderer), changing at once
+            pages = []
+            for _ in range(args.tabs):
+                c = browser.new_context(viewport=VIEWPORT)
+                pages.append(open_tab(c, server.url))
+            many: list[float] = []
+            lock = threading.Lock()
+            # Playwright's sync API is single-threaded: drive the tabs round-robin, each
+            # change typed in one tab right after the other, so all are in flight at once.
+            for kp in kps:
+                for pg in pages:
+                    pg.evaluate("(v) => { window.__ot.t0 = null; window.__ot.t1 = null; "
+                                "window.__ot.expect = v; }", want[kp])
+                for pg in pages:
+                    pg.locator("label", has_text="Position Kp [V/m]").first.locator(
+                        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+                    ).locator("input:not([type=hidden])").first.fill(f"{kp:g}")
+                for pg in pages:
+                    deadline = time.monotonic() + 30
+                    while time.monotonic() < deadline:
+                        r = pg.evaluate("() => window.__ot")
+                        if r["t1"] is not None and r["t0"] is not None:
+                            with lock:
+                                many.append((r["t1"] - r["t0"]) / 1000.0)
+                            break
+                        time.sleep(0.005)
+                    else:
+                        raise RuntimeError("a tab did not update")
+            out["many_tabs_median_ms"] = statistics.median(many) * 1e3
+            out["many_tabs_p95_ms"] = pct(many, 0.95) * 1e3
+            browser.close()
+    finally:
+        server.stop()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"gain change -> metrics shown, {args.changes} changes, real Chromium:")
+        print(f"  1 tab:  median {out['one_tab_median_ms']:6.1f} ms   p95 "
+              f"{out['one_tab_p95_ms']:6.1f} ms   (targets 100 / 200 ms)")
+        print(f"  {args.tabs} tabs: median {out['many_tabs_median_ms']:6.1f} ms   p95 "
+              f"{out['many_tabs_p95_ms']:6.1f} ms   (all tabs changing at once)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

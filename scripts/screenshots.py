@@ -1,0 +1,49 @@
+"""Take the dashboard screenshots in ``static/screenshots/`` from the real server.
+
+    python scripts/screenshots.py
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tests.browser.conftest import CHROMIUM_FLAGS, Server, chromium_path  # noqa: E402
+
+
+def main() -> int:
+    from playwright.sync_api import sync_playwright
+
+    out = ROOT / "static" / "screenshots"
+    out.mkdir(parents=True, exist_ok=True)
+    server = Server()
+    try:
+        with sync_playwright() as p:
+            path = chromium_path()
+            kw = {"args": CHROMIUM_FLAGS}
+            if path:
+                kw["executable_path"] = path
+            b = p.chromium.launch(**kw)
+            pg = b.new_page(viewport={"width": 1600, "height": 1000})
+            pg.goto(server.url)
+            pg.wait_for_selector('[data-metric="x.overshoot_pct"]', timeout=60_000)
+            close = pg.locator(".mantine-Notification-root button")
+            if close.count():
+                close.first.click()
+            pg.wait_for_timeout(5000)  # let the playback finish
+            pg.screenshot(path=str(out / "dashboard.png"))
+            pg.get_by_role("tab", name="Wheels").click()
+            pg.wait_for_timeout(1500)
+            pg.screenshot(path=str(out / "wheels.png"))
+            b.close()
+    finally:
+        server.stop()
+    print(f"wrote {out}/dashboard.png and wheels.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,93 @@
+"""The dashboard in a real Chromium against the real server, as a person uses it."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim import load_preset, simulate, with_gains
+
+from .conftest import shot
+from .ui import choose, metric, set_value, wait_metric_change
+
+pytestmark = pytest.mark.browser
+
+
+def test_page_loads_with_controls_and_plots(page):
+    for label in ("Position Kp [V/m]", "Heading Kd [V·s/rad]", "Wheel 2 angle [°]",
+                  "Rollers per wheel", "Target x [m]"):
+        assert page.locator("label", has_text=label).count() >= 1, label
+    assert page.locator(".uplot").count() >= 3
+    assert page.locator("#ot-status").get_attribute("data-stable") == "true"
+    # the shown metrics are the preset's, simulated on the default pymunk plant
+    expected = simulate(load_preset("robopersia-2005")).metrics["x"].overshoot_pct
+    assert float(metric(page, "x.overshoot_pct")) == pytest.approx(expected, rel=1e-9)
+    shot(page, "dashboard")
+
+
+def test_changing_position_kp_changes_the_metrics(page):
+    old = metric(page, "x.overshoot_pct")
+    set_value(page, "Position Kp [V/m]", 120)
+    new = wait_metric_change(page, "x.overshoot_pct", old)
+    expected = simulate(with_gains(load_preset("robopersia-2005"), "position", 120, 4))
+    assert float(new) == pytest.approx(expected.metrics["x"].overshoot_pct, rel=1e-9)
+    assert float(new) > float(old)  # Table 1: more Kp, more overshoot
+
+
+def test_changing_the_roller_count_moves_the_runout_marker(page):
+    page.get_by_role("tab", name="Wheels").click()
+    assert page.get_by_text("current (22)").count() == 1
+    set_value(page, "Rollers per wheel", 12)
+    page.get_by_text("current (12)").wait_for(timeout=15_000)
+    note = page.get_by_text("Run-out at").first.inner_text()
+    assert note.startswith("Run-out at 12 rollers: 0.569 mm")
+    shot(page, "runout-12")
+
+
+def test_an_invalid_wheel_layout_shows_an_error_and_the_page_keeps_working(page):
+    old = metric(page, "x.overshoot_pct")
+    set_value(page, "Wheel 2 angle [°]", 0)
+    set_value(page, "Wheel 3 angle [°]", 0)
+    error = page.locator("#ot-error")
+    error.wait_for(timeout=15_000)
+    assert "singular" in error.inner_text()
+    assert metric(page, "x.overshoot_pct") == old  # the last good result stays
+    shot(page, "singular-layout")
+    # the session still works: fix the layout and the error goes
+    set_value(page, "Wheel 2 angle [°]", 120)
+    set_value(page, "Wheel 3 angle [°]", -120)
+    page.locator("#ot-error").wait_for(state="detached", timeout=15_000)
+    assert metric(page, "x.overshoot_pct") != old
+
+
+def test_two_tabs_stay_independent(browser, server):
+    from .conftest import wait_ready
+
+    ctx = browser.new_context(viewport={"width": 1600, "height": 1000})
+    a, b = ctx.new_page(), ctx.new_page()
+    a.goto(server.url)
+    b.goto(server.url)
+    wait_ready(a)
+    wait_ready(b)
+    before_b = metric(b, "x.overshoot_pct")
+    old = metric(a, "x.overshoot_pct")
+    set_value(a, "Position Kp [V/m]", 150)
+    wait_metric_change(a, "x.overshoot_pct", old)
+    a.wait_for_timeout(500)
+    assert metric(b, "x.overshoot_pct") == before_b
+    kp_b = b.locator("label", has_text="Position Kp [V/m]")
+    assert kp_b.count() == 1
+    from .ui import row
+
+    assert row(b, "Position Kp [V/m]").locator("input:not([type=hidden])").first \
+        .input_value() == "60"
+    ctx.close()
+
+
+def test_mapping_choice_changes_the_coupling(page):
+    set_value(page, "Target x [m]", 0)
+    set_value(page, "Target θ [°]", 0)
+    page.wait_for_timeout(300)
+    old = metric(page, "theta.coupling")
+    choose(page, "Mapping", "compensated")
+    new = wait_metric_change(page, "theta.coupling", old)
+    assert float(new) < float(old) / 4

@@ -1,0 +1,38 @@
+"""How a person works the dashboard, in Playwright terms."""
+
+from __future__ import annotations
+
+import time
+
+
+def row(pg, label: str):
+    """The widget row whose label reads ``label``."""
+    lab = pg.locator("label", has_text=label).first
+    return lab.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+
+
+def set_value(pg, label: str, value) -> None:
+    """Type a value into the number box of a slider or number input, and commit it."""
+    box = row(pg, label).locator("input:not([type=hidden])").first
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def choose(pg, label: str, option: str) -> None:
+    """Pick ``option`` in the dropdown labelled ``label``."""
+    row(pg, label).locator("input").first.click()
+    pg.get_by_role("option", name=option, exact=True).click()
+
+
+def metric(pg, key: str) -> str:
+    return pg.locator(f'[data-metric="{key}"]').first.get_attribute("data-value") or ""
+
+
+def wait_metric_change(pg, key: str, old: str, timeout: float = 15.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = metric(pg, key)
+        if v != old:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"{key} stayed at {old!r}")
