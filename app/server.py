@@ -14,16 +14,18 @@ class Dashboard:
     """Owns the sessions of a running server."""
 
     def __init__(self, server, presets_dir: Path | None = None) -> None:
+        from sim.library import PresetLibrary
+
         from .session import TuningSession
 
         self.server = server
-        self.presets_dir = presets_dir
+        self.library = PresetLibrary(presets_dir)
         self.sessions: dict[int, TuningSession] = {}
         self._lock = threading.Lock()
 
         @server.on_client_connect
         def _(client) -> None:
-            session = TuningSession(client)
+            session = TuningSession(client, self.library)
             with self._lock:
                 self.sessions[client.client_id] = session
 
@@ -65,6 +67,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = N
     if actual != port:
         print(f"omnituner: port {port} is busy, using {actual}", file=sys.stderr)
     print(f"omnituner dashboard: http://{shown}:{actual}", flush=True)
+    print(f"omnituner: presets folder {dashboard.library.folder}", flush=True)
     if ready is not None:
         ready.set()
     try:

@@ -18,11 +18,13 @@ import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
-from sim.presets import DEFAULT_PRESET, load_preset
+from sim.library import PresetLibrary
+from sim.presets import DEFAULT_PRESET
 from sim.simulate import SimResult, simulate
 
 from .panels import ControllerPanel, MotorPanel, PlantPanel, RobotPanel, StepPanel
 from .plots import SECONDS, axis_plot, runout_plot, voltage_plot
+from .presets_panel import PresetsPanel
 from .scene import RobotScene
 from .tables import metrics_table, status_line
 from .worker import LatestWins
@@ -40,21 +42,29 @@ class View:
 
 
 class TuningSession:
-    def __init__(self, client: viser.ClientHandle, preset: str = DEFAULT_PRESET) -> None:
+    def __init__(self, client: viser.ClientHandle, library: PresetLibrary | None = None,
+                 preset: str = DEFAULT_PRESET) -> None:
         self.client = client
+        self.library = library or PresetLibrary()
         self.preset_name = preset
-        self.preset_config = load_preset(preset)
+        self.preset_config = self.library.load(preset)
         self._suspend = 0
         self._seq = 0
         self._lock = threading.Lock()
         self.current: View | None = None  # last good view on screen
         self.reference: View | None = None
         self.error: str | None = None
+        self._reference_label = "pinned"
         gui = client.gui
 
         gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         gui.add_markdown("**omnituner** · PD tuning of the asymmetric omni robot of "
                          "Safavi et al. (2005)")
+        self.presets = PresetsPanel(gui, self.library, preset, self._load_preset,
+                                    self._compare_preset, self.build_config,
+                                    self._current_metrics,
+                                    lambda name, data: client.send_file_download(
+                                        name, data, save_immediately=True))
         self.controller = ControllerPanel(gui, self.changed)
         self.robot = RobotPanel(gui, self.changed)
         self.motor = MotorPanel(gui, self.changed, self._bulk)
@@ -70,6 +80,8 @@ class TuningSession:
         client.camera.look_at = (0.25, 0.15, 0.0)
         self.worker = LatestWins(self._compute, self._deliver, self._failed,
                                  name=f"session-{client.client_id}")
+        self.ref_worker = LatestWins(self._compute, self._deliver_reference, self._failed,
+                                     name=f"reference-{client.client_id}")
         self._show_config(self.preset_config)
         self.changed()
 
@@ -103,7 +115,7 @@ class TuningSession:
         gui.main_panel.dock_left()
         gui.main_panel.set_width(400)
         self.panel.dock_right()
-        self.panel.set_width(640)
+        self.panel.set_width(690)
 
     @staticmethod
     def _runout_text(config: Config) -> str:
@@ -185,14 +197,37 @@ class TuningSession:
         with self._bulk_update():
             self.step.set_target(x, y, theta)
 
+    def _load_preset(self, name: str, config: Config) -> None:
+        self.preset_name, self.preset_config = name, config
+        with self._bulk_update():
+            self._show_config(config)
+
+    def _compare_preset(self, name: str, config: Config) -> None:
+        self._reference_label = f"preset {name}"
+        self.ref_worker.submit((0, config))
+
+    def _current_metrics(self) -> dict | None:
+        if self.current is None:
+            return None
+        return {a: m.to_dict() for a, m in self.current.result.metrics.items()}
+
+    def _deliver_reference(self, request, view: View) -> None:
+        self.reference = view
+        self.compare_note.content = self._reference_text(view, self._reference_label)
+        if self.current is not None:
+            self._render(self.current)
+
+    @staticmethod
+    def _reference_text(view: View, label: str) -> str:
+        c = view.config.controller
+        return (f"Reference ({label}): position Kp {c.position.kp:g}, Kd {c.position.kd:g}; "
+                f"heading Kp {c.heading.kp:g}, Kd {c.heading.kd:g}; {c.mapping}; plant "
+                f"{view.config.plant.model}. Grey dashed traces; (±) in the table.")
+
     def _compare(self, which: str) -> None:
         if which == "Pin current" and self.current is not None:
             self.reference = self.current
-            c = self.current.config.controller
-            self.compare_note.content = (
-                f"Reference: position Kp {c.position.kp:g}, Kd {c.position.kd:g}; heading Kp "
-                f"{c.heading.kp:g}, Kd {c.heading.kd:g}; {c.mapping}; plant "
-                f"{self.current.config.plant.model}. Grey dashed traces; (±) in the table.")
+            self.compare_note.content = self._reference_text(self.current, "pinned")
         elif which == "Clear":
             self.reference = None
             self.compare_note.content = "No reference pinned."
@@ -235,6 +270,7 @@ class TuningSession:
 
     def close(self) -> None:
         self.worker.close()
+        self.ref_worker.close()
         self.scene.close()
 
 

@@ -68,9 +68,13 @@ def parse_preset_text(text: str, source: str = "preset") -> dict[str, Any]:
         if key not in allowed:
             raise PresetError(f"{source}: unknown field {key!r}; a preset has "
                               f"{', '.join(sorted(allowed))}")
-    for key in ("name", "note", "saved_at"):
+    for key, longest in (("name", 200), ("note", 10_000), ("saved_at", 64)):
         if key in doc and not isinstance(doc[key], str):
             raise PresetError(f"{source}: field {key} must be a string")
+        if key in doc and len(doc[key]) > longest:
+            raise PresetError(f"{source}: field {key} is longer than {longest} characters")
+    if "metrics" in doc:
+        _check_metrics(doc["metrics"], source)
     if "config" not in doc:
         raise PresetError(f"{source}: field config is missing")
     try:
@@ -81,6 +85,21 @@ def parse_preset_text(text: str, source: str = "preset") -> dict[str, Any]:
     out = dict(doc)
     out["config"] = config
     return out
+
+
+def _check_metrics(metrics: Any, source: str) -> None:
+    """The metrics a preset achieved: axis -> name -> number, text or null."""
+    if not isinstance(metrics, dict):
+        raise PresetError(f"{source}: field metrics must be an object")
+    for axis, values in metrics.items():
+        if not isinstance(values, dict):
+            raise PresetError(f"{source}: metrics.{axis} must be an object")
+        for name, v in values.items():
+            if v is not None and not isinstance(v, (int, float, str)) or isinstance(v, bool):
+                raise PresetError(f"{source}: metrics.{axis}.{name} must be a number, text "
+                                  "or null")
+            if isinstance(v, float) and not math.isfinite(v):
+                raise PresetError(f"{source}: metrics.{axis}.{name} must be finite")
 
 
 def read_preset(name_or_path: str | Path) -> dict[str, Any]:

@@ -73,8 +73,13 @@ class Server:
 
 
 @pytest.fixture(scope="session")
-def server():
-    s = Server()
+def presets_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("presets")
+
+
+@pytest.fixture(scope="session")
+def server(presets_dir):
+    s = Server("--presets", str(presets_dir))
     yield s
     s.stop()
 

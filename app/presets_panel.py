@@ -1,0 +1,119 @@
+"""The Presets folder: load, save, compare, download (JSON, ROS 2 YAML, C header), upload."""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Callable
+
+import viser
+
+from sim.errors import OmnitunerError
+from sim.export import export, filename
+from sim.library import PresetLibrary
+from sim.presets import parse_preset_text
+
+#: Largest preset upload accepted [bytes].
+MAX_UPLOAD_BYTES = 256 * 1024
+
+
+class PresetsPanel:
+    """Widgets of the Presets folder; the session supplies what they act on."""
+
+    def __init__(self, gui, library: PresetLibrary, current: str,
+                 load: Callable[[str, object], None],
+                 compare: Callable[[str, object], None],
+                 current_config: Callable[[], object],
+                 current_metrics: Callable[[], dict | None],
+                 send_file: Callable[[str, bytes], None]) -> None:
+        self.library = library
+        self._load, self._compare = load, compare
+        self._config, self._metrics, self._send = current_config, current_metrics, send_file
+        with gui.add_folder("Presets", expand_by_default=False):
+            self.choice = gui.add_dropdown("Preset", tuple(library.names()),
+                                           initial_value=current)
+            self.actions = gui.add_button_group("Library", ("Load", "Compare"))
+            self.name = gui.add_text("Save as", current if not library.is_builtin(current)
+                                     else "my-tuning")
+            self.note = gui.add_text("Note", "")
+            self.save = gui.add_button("Save to library", icon=viser.Icon.DEVICE_FLOPPY)
+            self.download = gui.add_button_group("Download", ("JSON", "ROS 2 YAML", "C header"))
+            self.upload = gui.add_upload_button("Upload preset (.json)",
+                                                mime_type="application/json",
+                                                icon=viser.Icon.UPLOAD)
+            self.message = gui.add_html("")
+        self.actions.on_click(lambda e: self._library_action(e.target.value))
+        self.save.on_click(lambda _e: self._save())
+        self.download.on_click(lambda e: self._download(e.target.value))
+        self.upload.on_upload(lambda _e: self._uploaded())
+
+    # -- messages ----------------------------------------------------------------------
+    def say(self, text: str, error: bool = False) -> None:
+        style = "color:#a4161a" if error else "color:#1e6b34"
+        kind = "ot-preset-error" if error else "ot-preset-ok"
+        self.message.content = (f'<div id="{kind}" style="{style};font-size:0.85em">'
+                                f"{html.escape(text)}</div>")
+
+    def refresh(self, select: str | None = None) -> None:
+        names = tuple(self.library.names())
+        self.choice.options = names
+        if select is not None and select in names:
+            self.choice.value = select
+
+    # -- actions -----------------------------------------------------------------------
+    def _library_action(self, which: str) -> None:
+        name = str(self.choice.value)
+        try:
+            doc = self.library.read(name)
+        except OmnitunerError as exc:
+            self.say(str(exc), error=True)
+            return
+        if which == "Load":
+            self._load(name, doc["config"])
+            self.say(f"Loaded {name}.")
+        else:
+            self._compare(name, doc["config"])
+            self.say(f"Comparing against {name} (grey dashed traces, ± in the table).")
+
+    def _save(self) -> None:
+        try:
+            path = self.library.save(str(self.name.value), self._config(),
+                                     str(self.note.value), self._metrics())
+        except OmnitunerError as exc:
+            self.say(str(exc), error=True)
+            return
+        self.refresh(select=path.stem)
+        self.say(f"Saved {path.stem} to {path}.")
+
+    def _download(self, which: str) -> None:
+        fmt = {"JSON": "json", "ROS 2 YAML": "yaml", "C header": "c"}[which]
+        name = str(self.name.value).strip() or "preset"
+        try:
+            config = self._config()
+            text = export(config, name, fmt, str(self.note.value), self._metrics())
+        except (OmnitunerError, ValueError) as exc:
+            self.say(f"cannot export: {exc}", error=True)
+            return
+        self._send(filename(name, fmt), text.encode("utf-8"))  # saved at once
+        self.say(f"Sent {filename(name, fmt)}.")
+
+    def _uploaded(self) -> None:
+        f = self.upload.value
+        size = len(f.content)
+        if size > MAX_UPLOAD_BYTES:
+            self.say(f"{f.name}: {size // 1024} kB is over the {MAX_UPLOAD_BYTES // 1024} kB "
+                     "limit for a preset", error=True)
+            return
+        try:
+            text = f.content.decode("utf-8")
+            doc = parse_preset_text(text, f.name)
+        except UnicodeDecodeError:
+            self.say(f"{f.name}: not a UTF-8 text file", error=True)
+            return
+        except OmnitunerError as exc:
+            self.say(str(exc), error=True)
+            return
+        name = doc.get("name") or f.name.removesuffix(".json")
+        self._load(name, doc["config"])
+        self.name.value = name
+        self.note.value = doc.get("note", "")
+        self.say(f"Loaded {f.name}. Save to keep it in the library.")
