@@ -284,17 +284,27 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    import os
+
     from app.server import serve
 
-    return serve(host=args.host, port=args.port, presets_dir=args.presets)
+    host = args.host or os.environ.get("OMNITUNER_HOST") or "127.0.0.1"
+    port = args.port
+    if port is None:
+        text = os.environ.get("OMNITUNER_PORT", "8080")
+        try:
+            port = int(text)
+        except ValueError:
+            raise OmnitunerError(f"OMNITUNER_PORT must be a port number (got {text!r})") \
+                from None
+    presets = args.presets or os.environ.get("OMNITUNER_PRESETS") or None
+    return serve(host=host, port=port, presets_dir=presets)
 
 
 # --- entry ---------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:
-    import os
-
     parser = _Parser(prog="omnituner", description="Tune the PD loops of an asymmetric "
                      "omnidirectional robot (Safavi et al. 2005).")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -349,12 +359,14 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=cmd_preset_export)
 
     p = sub.add_parser("serve", help="start the browser dashboard")
-    p.add_argument("--host", default=os.environ.get("OMNITUNER_HOST", "127.0.0.1"),
-                   help="address to bind (default 127.0.0.1; 0.0.0.0 to serve a network)")
-    p.add_argument("--port", type=int, default=int(os.environ.get("OMNITUNER_PORT", "8080")),
-                   help="port (default 8080)")
-    p.add_argument("--presets", default=os.environ.get("OMNITUNER_PRESETS"),
-                   help="folder of saved presets (default: a user data folder)")
+    p.add_argument("--host", default=None,
+                   help="address to bind (default $OMNITUNER_HOST or 127.0.0.1; 0.0.0.0 to "
+                   "serve a network)")
+    p.add_argument("--port", type=int, default=None,
+                   help="port (default $OMNITUNER_PORT or 8080)")
+    p.add_argument("--presets", default=None, metavar="DIR",
+                   help="folder of saved presets (default $OMNITUNER_PRESETS or "
+                   "~/.local/share/omnituner/presets)")
     p.set_defaults(func=cmd_serve)
     return parser
 

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from pathlib import Path
 
 import pytest
 
@@ -27,10 +28,60 @@ def test_serve_stops_cleanly_on_a_signal(sig):
     assert "stopped" in s.proc.stdout.read()
 
 
-def test_serve_binds_loopback_by_default():
-    out = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--help"],
-                         capture_output=True, text=True)
-    assert "default 127.0.0.1" in out.stdout
+def _listening(port: int) -> set[str]:
+    """Local addresses listening on ``port``, from /proc/net/tcp{,6}."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.split(":")
+            if state == "0A" and int(p, 16) == port:  # LISTEN
+                if len(addr) == 8:
+                    found.add(".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0)))
+                else:
+                    found.add(addr)
+    return found
+
+
+def test_serve_binds_loopback_unless_told():
+    s = Server()
+    try:
+        assert _listening(s.port) == {"127.0.0.1"}
+    finally:
+        s.stop()
+    s = Server("--host", "0.0.0.0")
+    try:
+        assert _listening(s.port) == {"0.0.0.0"}
+    finally:
+        s.stop()
+
+
+def test_serve_reads_host_port_and_presets_from_the_environment(tmp_path):
+    import os
+
+    from tests.browser.conftest import free_port
+
+    port = free_port()
+    env = dict(os.environ, OMNITUNER_PORT=str(port), OMNITUNER_PRESETS=str(tmp_path / "p"))
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = [proc.stdout.readline() for _ in range(2)]
+        while not any("presets folder" in x for x in lines):
+            lines.append(proc.stdout.readline())
+        assert any(f"127.0.0.1:{port}" in x for x in lines)
+        assert any(str(tmp_path / "p") in x for x in lines)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    env["OMNITUNER_PORT"] = "eighty"
+    out = subprocess.run([sys.executable, "-m", "app.cli", "serve"], env=env,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "OMNITUNER_PORT must be a port number" in out.stderr
 
 
 def test_serve_refuses_a_bad_port():

@@ -1,0 +1,3 @@
+# hadolint configuration. No rule is ignored: `hadolint Dockerfile` reports nothing.
+failure-threshold: info
+ignored: []
