@@ -280,6 +280,56 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- tune / analyze ------------------------------------------------------------------
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from sim.tuning import Specs, tune
+
+    config = _config(args)
+    specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
+                  settling_time=args.settling_time)
+    result = tune(config, specs, args.loop)
+    if args.json:
+        print(_dump(result.to_dict()))
+        return 0
+    print(f"the paper's procedure on the {args.loop} loop(s): rise <= {specs.rise_time:g} s, "
+          f"overshoot <= {specs.overshoot_pct:g} %"
+          + (f", settling <= {specs.settling_time:g} s" if specs.settling_time else ""))
+    for t in result.trials:
+        m = t.metrics
+        print(f"  {t.loop:8} round {t.round} {t.phase}: Kp {t.kp:8.3f} Kd {t.kd:7.3f}  rise "
+              f"{_fmt(m['rise_time'], ' s'):>8} overshoot {_fmt(m['overshoot_pct'], ' %'):>8}"
+              f"  {m['status']}")
+    for loop, (kp, kd) in result.gains.items():
+        print(f"{loop}: Kp {kp:.4g}, Kd {kd:.4g} ({'met' if result.loop_met[loop] else 'NOT met'})")
+    print("; ".join(result.messages))
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from sim.linear import analyze
+
+    config = _config(args)
+    a = analyze(config).to_dict()
+    if args.json:
+        print(_dump(a))
+        return 0
+    print(f"closed loop sampled at {config.controller.rate_hz:g} Hz, linearized at theta = "
+          f"{config.step.target[2]:g} rad: {'STABLE' if a['stable'] else 'UNSTABLE'} "
+          f"(spectral radius {a['spectral_radius']:.4f})")
+    print(f"{'pole (z)':>24} {'|z|':>7} {'zeta':>7} {'wn [rad/s]':>11}")
+    for (re_, im), z, w in zip(a["poles"], a["damping"], a["natural_freq"], strict=True):
+        if abs(complex(re_, im)) < 1e-9:
+            continue  # the camera delay line's pure delays
+        print(f"{re_:+11.5f} {im:+11.5f}j {abs(complex(re_, im)):7.4f} {z:7.3f} {w:11.3f}")
+    m = a["margins"]
+    print(f"position loop (broken at world-x F): gain margin {_fmt(m['gain_margin_db'], ' dB')}"
+          f", phase margin {_fmt(m['phase_margin_deg'], ' deg')} at "
+          f"{_fmt(m['gain_crossover_rad_s'], ' rad/s')}")
+    return 0
+
+
 # --- serve ---------------------------------------------------------------------------
 
 
@@ -334,6 +384,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="round profile: roller radius [mm] (default: touching rollers)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_runout)
+
+    p = sub.add_parser("tune", help="the paper's Kp-then-Kd tuning procedure")
+    _add_config_args(p)
+    p.add_argument("--loop", choices=("position", "heading", "both"), default="both")
+    p.add_argument("--rise-time", type=float, default=0.5, help="target rise time [s]")
+    p.add_argument("--overshoot", type=float, default=10.0, help="overshoot ceiling [%%]")
+    p.add_argument("--settling-time", type=float, default=None, help="settling target [s]")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_tune)
+
+    p = sub.add_parser("analyze", help="poles, damping and margins of the linearized loop")
+    _add_config_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("preset", help="list, show, validate and export presets")
     psub = p.add_subparsers(dest="preset_command", required=True, parser_class=_Parser)

@@ -1,0 +1,62 @@
+"""Benchmark of the tuning tools (issue: the paper's tuning procedure, "Speed").
+
+Times the automatic procedure for both loops, a 60 x 60 Kp-Kd stability map and a
+24-direction sweep on robopersia-2005, medians over interleaved repeats.
+
+    python bench/bench_tuning.py [--repeats 7] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sim import load_preset  # noqa: E402
+from sim.linear import stability_map  # noqa: E402
+from sim.tuning import Specs, direction_sweep, tune  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    config = load_preset("robopersia-2005")
+    specs = Specs(rise_time=0.4, overshoot_pct=10.0)
+    jobs = {
+        "tune_both": lambda: tune(config, specs, "both"),
+        "map_60x60": lambda: stability_map(config, "position", n=60),
+        "sweep_24": lambda: direction_sweep(config, 24),
+    }
+    for job in jobs.values():
+        job()
+    times = {k: [] for k in jobs}
+    for _ in range(args.repeats):
+        for name, job in jobs.items():
+            t0 = time.perf_counter()
+            job()
+            times[name].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    trials = len(tune(config, specs, "both").trials)
+    if args.json:
+        print(json.dumps({**{f"{k}_s": v for k, v in med.items()}, "tune_trials": trials,
+                          "repeats": args.repeats}))
+        return 0
+    print(f"median of {args.repeats}:")
+    print(f"  automatic procedure, both loops  {med['tune_both']:6.3f} s  ({trials} trials)"
+          "   target <= 2 s")
+    print(f"  60 x 60 stability map            {med['map_60x60']:6.3f} s"
+          "                  target <= 1 s")
+    print(f"  24-direction sweep               {med['sweep_24']:6.3f} s"
+          "                  target <= 0.5 s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

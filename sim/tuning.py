@@ -1,0 +1,373 @@
+"""The paper's tuning procedure (section 5) and the sweeps around it.
+
+"The derivative action removed by setting Kd = 0, the gain Kp is tuned to give the
+desired response and Kd is adjusted to damp the overshoot. The above steps are
+repeated until an acceptable response is achieved."
+
+:func:`tune` does exactly that for the position loop, the heading loop, or both one
+after the other, with the batch evaluation of :mod:`sim.simulate`: each phase runs its
+whole ascending gain ladder at once, then walks it in order like a person would and
+stops where the paper's step is done (the rise-time target met; the overshoot under
+the ceiling) or before instability or a runaway overshoot. Every rung walked is a
+logged :class:`Trial`. Specs that cannot be met end with ``met = False`` and the best
+trial, never a fake success.
+
+Each loop is tuned on its own step from ``step.start``: the position loop on the
+config's translation (heading held), the heading loop on its rotation (position held).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from .config import Config, with_gains
+from .errors import ConfigError
+from .metrics import batch_axis_metrics
+from .simulate import simulate_batch
+
+LOOPS = ("position", "heading")
+#: Upper ends of the gain ladders [V/m, V s/m] and [V/rad, V s/rad].
+KP_RANGE = {"position": (2.0, 600.0), "heading": (0.2, 120.0)}
+KD_MAX = {"position": 40.0, "heading": 6.0}
+RUNGS = 40
+MAX_ROUNDS = 6
+
+
+@dataclass(frozen=True)
+class Specs:
+    """What "acceptable" means: rise time [s], overshoot ceiling [%], settling [s]."""
+
+    rise_time: float = 0.5
+    overshoot_pct: float = 10.0
+    settling_time: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("rise_time", "overshoot_pct"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ConfigError(f"spec {name} must be a positive number (got {v!r})")
+        s = self.settling_time
+        if s is not None and (not math.isfinite(s) or s <= 0):
+            raise ConfigError(f"spec settling_time must be a positive number (got {s!r})")
+
+    def violation(self, m: dict[str, Any]) -> float:
+        """0 when every spec is met; grows with how far a trial misses them."""
+        if not m["stable"] or m["rise_time"] is None:
+            return math.inf
+        v = max(0.0, m["rise_time"] / self.rise_time - 1.0)
+        v += max(0.0, (m["overshoot_pct"] - self.overshoot_pct) / max(self.overshoot_pct, 1.0))
+        if self.settling_time is not None:
+            s = m["settling_time"]
+            v += 10.0 if s is None else max(0.0, s / self.settling_time - 1.0)
+        return v
+
+
+@dataclass(frozen=True)
+class Trial:
+    loop: str
+    phase: str  # "kp" or "kd"
+    round: int
+    kp: float
+    kd: float
+    metrics: dict[str, Any]  # rise_time, settling_time, overshoot_pct, stable, status
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"loop": self.loop, "phase": self.phase, "round": self.round,
+                "kp": self.kp, "kd": self.kd, "metrics": dict(self.metrics)}
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    trials: tuple[Trial, ...]
+    gains: dict[str, tuple[float, float]]  # loop -> (kp, kd)
+    met: bool
+    loop_met: dict[str, bool]
+    config: Config  # the input config with the tuned gains
+    messages: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "trials": [t.to_dict() for t in self.trials],
+            "result": {loop: {"kp": kp, "kd": kd} for loop, (kp, kd) in self.gains.items()},
+            "met": self.met,
+            "loop_met": dict(self.loop_met),
+            "messages": list(self.messages),
+            "model": "paper" if self.config.plant.model == "paper" else "exact",
+        }
+
+
+# --- evaluation ----------------------------------------------------------------------
+
+
+def loop_config(config: Config, loop: str) -> Config:
+    """The config whose step exercises only ``loop`` (see the module docstring)."""
+    sx, sy, st = config.step.start
+    tx, ty, tt = config.step.target
+    if loop == "position":
+        if math.hypot(tx - sx, ty - sy) < 1e-6:
+            tx, ty = sx + 0.5, sy
+        target = (tx, ty, st)
+    else:
+        if abs(math.atan2(math.sin(tt - st), math.cos(tt - st))) < 1e-6:
+            tt = st + 1.0
+        target = (sx, sy, tt)
+    return replace(config, step=replace(config.step, target=target))
+
+
+def _axes(config: Config, loop: str) -> list[int]:
+    if loop == "heading":
+        return [2]
+    s, t = config.step.start, config.step.target
+    return [j for j in (0, 1) if abs(t[j] - s[j]) > 1e-9]
+
+
+def evaluate(config: Config, loop: str, kp, kd) -> list[dict[str, Any]]:
+    """Worst-axis metrics of ``loop``'s step for each (kp, kd) pair (batch, exact model)."""
+    kp = np.atleast_1d(np.asarray(kp, dtype=float))
+    kd = np.broadcast_to(np.asarray(kd, dtype=float), kp.shape)
+    batch = simulate_batch(config, {f"{loop}.kp": kp, f"{loop}.kd": kd})
+    per_axis = [batch.metrics[("x", "y", "theta")[j]] for j in _axes(config, loop)]
+    out = []
+    for i in range(len(kp)):
+        statuses = [m["status"][i] for m in per_axis]
+
+        def worst(key: str) -> float | None:
+            vals = [float(m[key][i]) for m in per_axis]
+            return None if any(math.isnan(v) for v in vals) else max(vals)
+
+        stable = bool(batch.stable[i])
+        out.append({"rise_time": worst("rise_time"), "settling_time": worst("settling_time"),
+                    "overshoot_pct": worst("overshoot_pct"), "stable": stable,
+                    "status": "unstable" if not stable else
+                    next((s for s in statuses if s != "ok"), "ok")})
+    return out
+
+
+# --- the procedure -------------------------------------------------------------------
+
+
+def _runaway(specs: Specs) -> float:
+    """An overshoot past which raising Kp further is pointless [%]."""
+    return max(4.0 * specs.overshoot_pct, 60.0)
+
+
+def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial]) -> tuple[
+        float, float, bool, str]:
+    cfg = loop_config(config, loop)
+    lo, hi = KP_RANGE[loop]
+    kp, kd = lo, 0.0  # the paper's start: derivative action removed
+    best: tuple[float, float, float] | None = None  # (violation, kp, kd)
+    last_violation = math.inf
+    note = ""
+    for rnd in range(1, MAX_ROUNDS + 1):
+        # Kp phase: raise Kp (Kd fixed) until the rise-time target is met
+        ladder = np.geomspace(max(kp, lo), hi, RUNGS)
+        if rnd > 1:
+            ladder = ladder[1:]
+        results = evaluate(cfg, loop, ladder, kd)
+        chosen = kp if rnd > 1 else None
+        chosen_m: dict[str, Any] | None = None
+        for g, m in zip(ladder, results, strict=True):
+            trials.append(Trial(loop, "kp", rnd, float(g), kd, m))
+            v = specs.violation(m)
+            if best is None or v < best[0]:
+                best = (v, float(g), kd)
+            if not m["stable"] or (m["overshoot_pct"] or 0) > _runaway(specs):
+                break  # stop before instability or a runaway overshoot
+            chosen, chosen_m = float(g), m
+            if m["rise_time"] is not None and m["rise_time"] <= specs.rise_time:
+                break
+        if chosen is None:
+            note = f"{loop}: even Kp = {ladder[0]:.3g} is unstable or overshoots wildly"
+            break
+        kp = chosen
+        if chosen_m is not None and specs.violation(chosen_m) == 0.0:
+            break  # the Kp step alone met every spec: nothing left to damp
+        # Kd phase: raise Kd (Kp fixed) until the overshoot is under the ceiling
+        kds = np.linspace(kd, KD_MAX[loop], RUNGS + 1)[1:]
+        results = evaluate(cfg, loop, np.full(len(kds), kp), kds)
+        for g, m in zip(kds, results, strict=True):
+            trials.append(Trial(loop, "kd", rnd, kp, float(g), m))
+            v = specs.violation(m)
+            if best is None or v < best[0]:
+                best = (v, kp, float(g))
+            if not m["stable"]:
+                break
+            kd = float(g)
+            done = m["overshoot_pct"] is not None and m["overshoot_pct"] <= specs.overshoot_pct
+            settled = specs.settling_time is None or (
+                m["settling_time"] is not None and m["settling_time"] <= specs.settling_time)
+            if done and settled:
+                break
+        if best is not None and best[0] == 0.0:
+            break
+        if best is None or best[0] >= last_violation - 1e-3:  # no progress this round
+            note = f"{loop}: round {rnd} made no progress"
+            break
+        last_violation = best[0]
+    assert best is not None
+    met = best[0] == 0.0
+    if not met and not note:
+        note = f"{loop}: specs not met after {MAX_ROUNDS} rounds"
+    return best[1], best[2], met, note
+
+
+def tune(config: Config, specs: Specs, loop: str = "both") -> TuneResult:
+    """Run the paper's Kp-then-Kd procedure on ``loop`` ("position", "heading", "both")."""
+    if loop not in (*LOOPS, "both"):
+        raise ConfigError(f"loop must be position, heading or both (got {loop!r})")
+    loops = LOOPS if loop == "both" else (loop,)
+    trials: list[Trial] = []
+    gains, loop_met, notes = {}, {}, []
+    current = config
+    for name in loops:
+        kp, kd, met, note = _tune_loop(current, name, specs, trials)
+        gains[name] = (kp, kd)
+        loop_met[name] = met
+        if note:
+            notes.append(note)
+        current = with_gains(current, name, kp, kd)
+    met = all(loop_met.values())
+    notes.append("specs met" if met else "specs NOT met: the result is the best trial")
+    return TuneResult(tuple(trials), gains, met, loop_met, current, tuple(notes))
+
+
+# --- sweeps --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """Metrics of ``loop``'s step against one gain; NaN where a metric does not apply."""
+
+    loop: str
+    gain: str  # "kp" or "kd"
+    values: np.ndarray
+    rise_time: np.ndarray
+    overshoot_pct: np.ndarray
+    settling_time: np.ndarray
+    stable: np.ndarray
+
+
+def sweep(config: Config, loop: str, gain: str, values) -> Sweep:
+    """Table 1, measured: the step of ``loop`` with ``gain`` set to each of ``values``."""
+    values = np.asarray(values, dtype=float)
+    cfg = loop_config(config, loop)
+    g = getattr(config.controller, loop)
+    kp = values if gain == "kp" else np.full(len(values), g.kp)
+    kd = values if gain == "kd" else np.full(len(values), g.kd)
+    res = evaluate(cfg, loop, kp, kd)
+
+    def col(key: str) -> np.ndarray:
+        return np.array([np.nan if m[key] is None else m[key] for m in res])
+
+    return Sweep(loop, gain, values, col("rise_time"), col("overshoot_pct"),
+                 col("settling_time"), np.array([m["stable"] for m in res]))
+
+
+@dataclass(frozen=True)
+class DirectionSweep:
+    """Steps of one length in many directions of travel (world frame, at the start heading).
+
+    rise_time, overshoot_pct: along the direction of travel; cross_track: the peak
+    sideways deviation [m]; heading_dev: the peak heading deviation [rad].
+    """
+
+    mapping: str
+    directions_deg: np.ndarray
+    rise_time: np.ndarray
+    overshoot_pct: np.ndarray
+    cross_track: np.ndarray
+    heading_dev: np.ndarray
+
+    @property
+    def worst_index(self) -> int:
+        over = np.where(np.isnan(self.overshoot_pct), np.inf, self.overshoot_pct)
+        return int(np.argmax(over))
+
+    @property
+    def spread_pct(self) -> float:
+        """Max minus min overshoot over the directions [percentage points]."""
+        return float(np.nanmax(self.overshoot_pct) - np.nanmin(self.overshoot_pct))
+
+    @property
+    def rise_spread(self) -> float:
+        return float(np.nanmax(self.rise_time) - np.nanmin(self.rise_time))
+
+    def to_dict(self) -> dict[str, Any]:
+        def clean(a):
+            return [None if not math.isfinite(v) else float(v) for v in a]
+
+        w = self.worst_index
+        return {"mapping": self.mapping, "directions_deg": clean(self.directions_deg),
+                "rise_time": clean(self.rise_time), "overshoot_pct": clean(self.overshoot_pct),
+                "cross_track": clean(self.cross_track), "heading_dev": clean(self.heading_dev),
+                "worst_direction_deg": float(self.directions_deg[w]),
+                "overshoot_spread_pct": self.spread_pct}
+
+
+def direction_sweep(config: Config, n: int = 24, length: float | None = None,
+                    mapping: str | None = None) -> DirectionSweep:
+    """The same step length in ``n`` directions (heading held at the start)."""
+    if n < 3:
+        raise ConfigError("a direction sweep needs at least 3 directions")
+    cfg = config
+    if mapping is not None:
+        cfg = replace(cfg, controller=replace(cfg.controller, mapping=mapping))
+    sx, sy, st = cfg.step.start
+    tx, ty, _ = cfg.step.target
+    length = length or (math.hypot(tx - sx, ty - sy) or 0.5)
+    ang = np.arange(n) * 2 * math.pi / n
+    targets = np.column_stack([sx + length * np.cos(ang), sy + length * np.sin(ang),
+                               np.full(n, st)])
+    batch = simulate_batch(cfg, targets=targets)
+    dx = batch.pose[:, :, 0] - sx
+    dy = batch.pose[:, :, 1] - sy
+    along = dx * np.cos(ang)[:, None] + dy * np.sin(ang)[:, None]
+    across = -dx * np.sin(ang)[:, None] + dy * np.cos(ang)[:, None]
+    m = batch_axis_metrics(batch.t, along, 0.0, length)
+    head = np.max(np.abs(batch.pose[:, :, 2] - st), axis=1)
+    return DirectionSweep(cfg.controller.mapping, np.degrees(ang), m["rise_time"],
+                          m["overshoot_pct"], np.max(np.abs(across), axis=1), head)
+
+
+# --- the guided mode's words ---------------------------------------------------------
+
+
+def describe_change(gain: str, old: float, new: float, before: dict[str, Any],
+                    after: dict[str, Any]) -> str:
+    """One line in the words of Table 1, e.g. 'Kp 40 → 60: rise 0.42 → 0.31 s, ...'."""
+
+    def num(v, unit, digits=2):
+        return "–" if v is None else f"{v:.{digits}g}{unit}"
+
+    line = (f"{gain} {old:g} → {new:g}: rise {num(before['rise_time'], '')} → "
+            f"{num(after['rise_time'], ' s')}, overshoot {num(before['overshoot_pct'], '')} → "
+            f"{num(after['overshoot_pct'], ' %')}")
+    if not after["stable"]:
+        return line + " — unstable: Table 1 warns that stability gets worse"
+    words = []
+    if before["rise_time"] is not None and after["rise_time"] is not None:
+        if after["rise_time"] < before["rise_time"] - 1e-9:
+            words.append("faster")
+        elif after["rise_time"] > before["rise_time"] + 1e-9:
+            words.append("slower")
+    bo, ao = before["overshoot_pct"], after["overshoot_pct"]
+    if bo is not None and ao is not None:
+        if ao > bo + 1e-6:
+            words.append("more overshoot")
+        elif ao < bo - 1e-6:
+            words.append("less overshoot")
+    if not words:
+        return line
+    expected = {("Kp", True): ("faster", "more overshoot"),
+                ("Kd", True): ("slower", "less overshoot")}.get((gain, new > old))
+    if expected is None:  # lowering a gain: Table 1 read backwards
+        expected = {"Kp": ("slower", "less overshoot"),
+                    "Kd": ("faster", "more overshoot")}[gain]
+    agree = all(w in expected for w in words)
+    return line + f" — {', '.join(words)}" + (" (as Table 1 says)" if agree else
+                                              " (not what Table 1 says)")
