@@ -16,6 +16,7 @@ map of thousands of gain pairs one batched eigenvalue call.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from dataclasses import dataclass
@@ -210,10 +211,8 @@ def analyze(config: Config) -> Analysis:
     zeta, wn = pole_damping(poles, config.controller.period)
     gm = pm = wgc = wpc = math.nan
     if config.controller.position.kp > 0:
-        try:
+        with contextlib.suppress(ValueError, np.linalg.LinAlgError):  # a degenerate loop
             gm, pm, wgc, wpc = position_margins(config)
-        except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - degenerate loop
-            pass
 
     def fin(v: float) -> float | None:
         return float(v) if math.isfinite(v) else None

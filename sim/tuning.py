@@ -135,7 +135,7 @@ def evaluate(config: Config, loop: str, kp, kd) -> list[dict[str, Any]]:
     for i in range(len(kp)):
         statuses = [m["status"][i] for m in per_axis]
 
-        def worst(key: str) -> float | None:
+        def worst(key: str, i: int = i) -> float | None:
             vals = [float(m[key][i]) for m in per_axis]
             return None if any(math.isnan(v) for v in vals) else max(vals)
 

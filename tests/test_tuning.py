@@ -136,7 +136,8 @@ def test_the_stability_map_agrees_with_the_nonlinear_simulation():
     kp = np.array([m.kp[j] for _, j in picks])
     batch = simulate_batch(base, {"position.kp": kp, "position.kd": kd})
     linear = np.array([m.stable[i, j] for i, j in picks])
-    assert np.array_equal(batch.stable, linear), list(zip(kp, kd, linear, batch.stable))
+    assert np.array_equal(batch.stable, linear), \
+        list(zip(kp, kd, linear, batch.stable, strict=True))
 
 
 def test_direction_sweep_shows_the_asymmetry():
