@@ -39,15 +39,15 @@ def _hook(handles: list[Any], on_change: Callable[[], None]) -> None:
 class ControllerPanel:
     def __init__(self, gui, on_change: Callable[[], None]) -> None:
         with gui.add_folder("Controller"):
-            self.kp = gui.add_slider("Position Kp [V/m]", min=0.0, max=300.0, step=0.5,
+            self.kp = gui.add_slider("Position Kp [V/m]", min=0.0, max=300.0, step=0.01,
                                      initial_value=60.0)
-            self.kd = gui.add_slider("Position Kd [V·s/m]", min=0.0, max=30.0, step=0.05,
+            self.kd = gui.add_slider("Position Kd [V·s/m]", min=0.0, max=30.0, step=0.001,
                                      initial_value=4.0)
             self.limit = gui.add_slider("Position limit [V]", min=0.5, max=24.0, step=0.1,
                                         initial_value=10.0)
-            self.kp_h = gui.add_slider("Heading Kp [V/rad]", min=0.0, max=60.0, step=0.1,
+            self.kp_h = gui.add_slider("Heading Kp [V/rad]", min=0.0, max=60.0, step=0.01,
                                        initial_value=6.0)
-            self.kd_h = gui.add_slider("Heading Kd [V·s/rad]", min=0.0, max=5.0, step=0.01,
+            self.kd_h = gui.add_slider("Heading Kd [V·s/rad]", min=0.0, max=5.0, step=0.001,
                                        initial_value=0.3)
             self.limit_h = gui.add_slider("Heading limit [V]", min=0.5, max=24.0, step=0.1,
                                           initial_value=4.0)

@@ -40,10 +40,13 @@ def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
 
 
 def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
-              spec: tuple[float, float] | None = None) -> PlotData:
+              spec: tuple[float, float] | None = None,
+              ghosts: tuple[tuple[np.ndarray, np.ndarray], ...] = ()) -> PlotData:
     """Response of one axis with its set point, the reference ghost and spec lines.
 
-    ``spec`` = (lower, upper) horizontal lines (e.g. the overshoot ceiling), optional.
+    ``spec`` = (lower, upper) horizontal lines (the 90 % rise level and the overshoot
+    ceiling of the tuning specs), optional. ``ghosts`` = (t, pose) traces of tuning
+    trials, drawn thin and light.
     """
     j = ("x", "y", "theta").index(axis)
     t = result.t
@@ -64,7 +67,14 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
         {"label": "spec low", "stroke": SPEC, "width": 1, "dash": (2, 4), "show": bool(spec)},
         {"label": "spec high", "stroke": SPEC, "width": 1, "dash": (2, 4), "show": bool(spec)},
     )
-    return PlotData((t, y, np.full_like(t, target), ghost, lo, hi), series)
+    data = [t, y, np.full_like(t, target), ghost, lo, hi]
+    series = list(series)
+    for i, (gt, gpose) in enumerate(ghosts):
+        col = np.where(np.isfinite(gpose[:, j]), gpose[:, j], 0.0)
+        data.append(np.interp(t, gt, col))
+        series.append({"label": f"trial {i + 1}", "stroke": "rgba(150, 110, 200, 0.45)",
+                       "width": 1})
+    return PlotData(tuple(data), tuple(series))
 
 
 def voltage_plot(result: SimResult) -> PlotData:

@@ -27,6 +27,7 @@ from .plots import SECONDS, axis_plot, runout_plot, voltage_plot
 from .presets_panel import PresetsPanel
 from .scene import RobotScene
 from .tables import metrics_table, status_line
+from .tune_panel import AnalysisPanel, TunePanel
 from .worker import LatestWins
 
 PLOT_ASPECT = 2.6
@@ -55,6 +56,7 @@ class TuningSession:
         self.reference: View | None = None
         self.error: str | None = None
         self._reference_label = "pinned"
+        self.ghosts: list = []
         gui = client.gui
 
         gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
@@ -112,6 +114,10 @@ class TuningSession:
                                              title="Run-out against roller count [mm]",
                                              scales={"x": {"time": False}}, aspect=PLOT_ASPECT)
             self.runout_note = gui.add_markdown(self._runout_text(first.config))
+        with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+            self.tune = TunePanel(gui, self)
+        with self.panel.add_tab("Analysis", viser.Icon.CHART_DOTS):
+            self.analysis = AnalysisPanel(gui, self)
         gui.main_panel.dock_left()
         gui.main_panel.set_width(400)
         self.panel.dock_right()
@@ -197,6 +203,33 @@ class TuningSession:
         with self._bulk_update():
             self.step.set_target(x, y, theta)
 
+    # -- used by the Tune tab ------------------------------------------------------------
+    def set_gains(self, loop: str, kp: float | None = None, kd: float | None = None) -> None:
+        c = self.controller
+        kp_h, kd_h = (c.kp, c.kd) if loop == "position" else (c.kp_h, c.kd_h)
+        with self._bulk_update():
+            if kp is not None:
+                kp_h.value = float(kp)
+            if kd is not None:
+                kd_h.value = float(kd)
+
+    def apply_gains(self, gains: dict[str, tuple[float, float]]) -> None:
+        c = self.controller
+        with self._bulk_update():
+            for loop, (kp, kd) in gains.items():
+                kp_h, kd_h = (c.kp, c.kd) if loop == "position" else (c.kp_h, c.kd_h)
+                kp_h.value = round(float(kp), 2)  # the sliders' precision
+                kd_h.value = round(float(kd), 3)
+
+    def set_ghosts(self, ghosts: list) -> None:
+        self.ghosts = list(ghosts)
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Redraw the current result (e.g. after the spec lines or ghosts changed)."""
+        if self.current is not None:
+            self._render(self.current, rerun_side=False)
+
     def _load_preset(self, name: str, config: Config) -> None:
         self.preset_name, self.preset_config = name, config
         with self._bulk_update():
@@ -254,23 +287,30 @@ class TuningSession:
         result = self.current.result if self.current is not None else None
         self.status.content = status_line(result, message)
 
-    def _render(self, view: View) -> None:
+    def _render(self, view: View, rerun_side: bool = True) -> None:
         result = view.result
         ref = self.reference.result if self.reference is not None else None
+        ghosts = tuple(self.ghosts)
         with self.client.atomic():
             self.status.content = status_line(result, self.error)
             self.metrics.content = metrics_table(result, ref)
             # uPlot rebuilds a chart whose series change: only send series when they do
             for axis, handle in self.axis_plots.items():
-                _update_plot(handle, axis_plot(result, axis, ref))
+                spec = self.tune.spec_lines(result.config, axis)
+                _update_plot(handle, axis_plot(result, axis, ref, spec, ghosts))
             _update_plot(self.voltage_plot, voltage_plot(result))
             _update_plot(self.runout_plot, runout_plot(result.config.robot))
             self.runout_note.content = self._runout_text(result.config)
             self.scene.show(result, ref)
+        if rerun_side:
+            self.tune.on_result(result)
+            self.analysis.schedule()
 
     def close(self) -> None:
         self.worker.close()
         self.ref_worker.close()
+        self.tune.close()
+        self.analysis.close()
         self.scene.close()
 
 

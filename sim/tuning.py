@@ -19,6 +19,7 @@ config's translation (heading held), the heading loop on its rotation (position 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -155,7 +156,8 @@ def _runaway(specs: Specs) -> float:
     return max(4.0 * specs.overshoot_pct, 60.0)
 
 
-def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial]) -> tuple[
+def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
+               progress: Callable[[str, int, str], None] | None = None) -> tuple[
         float, float, bool, str]:
     cfg = loop_config(config, loop)
     lo, hi = KP_RANGE[loop]
@@ -185,6 +187,8 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial]) -> 
             note = f"{loop}: even Kp = {ladder[0]:.3g} is unstable or overshoots wildly"
             break
         kp = chosen
+        if progress is not None:
+            progress(loop, rnd, "kp")
         if chosen_m is not None and specs.violation(chosen_m) == 0.0:
             break  # the Kp step alone met every spec: nothing left to damp
         # Kd phase: raise Kd (Kp fixed) until the overshoot is under the ceiling
@@ -203,6 +207,8 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial]) -> 
                 m["settling_time"] is not None and m["settling_time"] <= specs.settling_time)
             if done and settled:
                 break
+        if progress is not None:
+            progress(loop, rnd, "kd")
         if best is not None and best[0] == 0.0:
             break
         if best is None or best[0] >= last_violation - 1e-3:  # no progress this round
@@ -216,16 +222,30 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial]) -> 
     return best[1], best[2], met, note
 
 
-def tune(config: Config, specs: Specs, loop: str = "both") -> TuneResult:
-    """Run the paper's Kp-then-Kd procedure on ``loop`` ("position", "heading", "both")."""
+def tune(config: Config, specs: Specs, loop: str = "both",
+         progress: Callable[[float, str], None] | None = None) -> TuneResult:
+    """Run the paper's Kp-then-Kd procedure on ``loop`` ("position", "heading", "both").
+
+    ``progress(fraction, text)`` is called after each phase (fraction of the most
+    phases the procedure can take; the last call is 1.0).
+    """
     if loop not in (*LOOPS, "both"):
         raise ConfigError(f"loop must be position, heading or both (got {loop!r})")
     loops = LOOPS if loop == "both" else (loop,)
     trials: list[Trial] = []
     gains, loop_met, notes = {}, {}, []
     current = config
-    for name in loops:
-        kp, kd, met, note = _tune_loop(current, name, specs, trials)
+    total = len(loops) * MAX_ROUNDS * 2
+    done = [0]
+
+    def step(name: str, rnd: int, phase: str) -> None:
+        done[0] += 1
+        if progress is not None:
+            progress(min(done[0] / total, 0.99), f"{name} loop, round {rnd}: {phase} step done")
+
+    for i, name in enumerate(loops):
+        kp, kd, met, note = _tune_loop(current, name, specs, trials, step)
+        done[0] = (i + 1) * MAX_ROUNDS * 2
         gains[name] = (kp, kd)
         loop_met[name] = met
         if note:
@@ -233,6 +253,8 @@ def tune(config: Config, specs: Specs, loop: str = "both") -> TuneResult:
         current = with_gains(current, name, kp, kd)
     met = all(loop_met.values())
     notes.append("specs met" if met else "specs NOT met: the result is the best trial")
+    if progress is not None:
+        progress(1.0, notes[-1])
     return TuneResult(tuple(trials), gains, met, loop_met, current, tuple(notes))
 
 
