@@ -16,16 +16,18 @@ class Dashboard:
     def __init__(self, server, presets_dir: Path | None = None) -> None:
         from sim.library import PresetLibrary
 
+        from .offload import Offloader
         from .session import TuningSession
 
         self.server = server
         self.library = PresetLibrary(presets_dir)
+        self.offload = Offloader()
         self.sessions: dict[int, TuningSession] = {}
         self._lock = threading.Lock()
 
         @server.on_client_connect
         def _(client) -> None:
-            session = TuningSession(client, self.library)
+            session = TuningSession(client, self.library, offload=self.offload)
             with self._lock:
                 self.sessions[client.client_id] = session
 
@@ -41,6 +43,7 @@ class Dashboard:
             sessions, self.sessions = list(self.sessions.values()), {}
         for s in sessions:
             s.close()
+        self.offload.close()
 
 
 def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = None,

@@ -44,8 +44,9 @@ class View:
 
 class TuningSession:
     def __init__(self, client: viser.ClientHandle, library: PresetLibrary | None = None,
-                 preset: str = DEFAULT_PRESET) -> None:
+                 preset: str = DEFAULT_PRESET, offload=None) -> None:
         self.client = client
+        self.offload = offload  # app.offload.Offloader for the Analysis tab, or None
         self.library = library or PresetLibrary()
         self.preset_name = preset
         self.preset_config = self.library.load(preset)

@@ -33,7 +33,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .session import TuningSession
 
 AXES_OF = {"position": ("x", "y"), "heading": ("theta",)}
-ANALYSIS_DELAY = 0.5  # [s] settings at rest before the analysis reruns
+ANALYSIS_DELAY = 1.0  # [s] settings at rest before the analysis reruns
 MAPPING_COLORS = {"projection": (31, 119, 180), "decoupled": (255, 127, 14),
                   "compensated": (44, 160, 44)}
 
@@ -419,27 +419,9 @@ class AnalysisPanel:
 
     def _compute(self, request) -> dict[str, Any]:
         config, loop = request
-        a = analyze(config)
-        smap = stability_map(config, loop, n=60)
-        kp_max, kd_max = MAP_RANGE[loop]
-        # nonlinear verdicts at sampled gains (small step: the linear regime)
-        rng = np.random.default_rng(0)
-        ii = rng.integers(0, 60, 10)
-        jj = rng.integers(0, 60, 10)
-        kps, kds = smap.kp[jj], smap.kd[ii]
-        small = _small_step(config, loop)
-        batch = simulate_batch(small, {f"{loop}.kp": kps, f"{loop}.kd": kds})
-        samples = [(float(kps[k]), float(kds[k]), bool(batch.stable[k])) for k in range(10)]
-        agree = sum(bool(batch.stable[k]) == bool(smap.stable[ii[k], jj[k]]) for k in range(10))
-        g = getattr(config.controller, loop)
-        kp_sweep = sweep(with_gains(config, loop, g.kp, 0.0), loop, "kp",
-                         np.linspace(kp_max / 40, kp_max, 40))
-        kd_sweep = sweep(config, loop, "kd", np.linspace(0.0, min(KD_MAX[loop], kd_max), 40))
-        dirs = {mp: direction_sweep(config, 24, mapping=mp)
-                for mp in ("projection", "decoupled", "compensated")}
-        return {"config": config, "loop": loop, "analysis": a, "map": smap,
-                "samples": samples, "agree": agree, "kp_sweep": kp_sweep,
-                "kd_sweep": kd_sweep, "dirs": dirs, "range": (kp_max, kd_max)}
+        pool = getattr(self.s, "offload", None)
+        return pool.run(compute_analysis, config, loop) if pool is not None \
+            else compute_analysis(config, loop)
 
     def _show(self, request, out: dict[str, Any]) -> None:
         a, config, loop = out["analysis"], out["config"], out["loop"]
@@ -503,6 +485,32 @@ class AnalysisPanel:
         if self._timer is not None:
             self._timer.cancel()
         self.worker.close()
+
+
+def compute_analysis(config: Config, loop: str) -> dict[str, Any]:
+    """Everything the Analysis tab shows (picklable: it may run in another process)."""
+    a = analyze(config)
+    smap = stability_map(config, loop, n=60)
+    kp_max, kd_max = MAP_RANGE[loop]
+    # nonlinear verdicts at sampled gains (small step: the linear regime)
+    rng = np.random.default_rng(0)
+    ii = rng.integers(0, 60, 10)
+    jj = rng.integers(0, 60, 10)
+    kps, kds = smap.kp[jj], smap.kd[ii]
+    small = _small_step(config, loop)
+    batch = simulate_batch(small, {f"{loop}.kp": kps, f"{loop}.kd": kds})
+    samples = [(float(kps[k]), float(kds[k]), bool(batch.stable[k])) for k in range(10)]
+    agree = sum(bool(batch.stable[k]) == bool(smap.stable[ii[k], jj[k]]) for k in range(10))
+    g = getattr(config.controller, loop)
+    kp_sweep = sweep(with_gains(config, loop, g.kp, 0.0), loop, "kp",
+                     np.linspace(kp_max / 40, kp_max, 40))
+    kd_sweep = sweep(config, loop, "kd", np.linspace(0.0, min(KD_MAX[loop], kd_max), 40))
+    dirs = {mp: direction_sweep(config, 24, mapping=mp)
+            for mp in ("projection", "decoupled", "compensated")}
+    return {"config": config, "loop": loop, "analysis": a, "map": smap,
+            "samples": samples, "agree": agree, "kp_sweep": kp_sweep,
+            "kd_sweep": kd_sweep, "dirs": dirs, "range": (kp_max, kd_max)}
+
 
 
 def _step_length(config: Config) -> float:

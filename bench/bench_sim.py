@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import time
 
 import numpy as np
+from _timing import interleaved_medians
 
 from sim import load_preset, simulate, simulate_batch
 from sim.controller import PDController
@@ -47,15 +46,7 @@ def main() -> int:
         "solve_ivp": lambda: _solve_ivp_response(exact),
         "batch": lambda: simulate_batch(exact, gains),
     }
-    for job in jobs.values():  # warm up imports and caches
-        job()
-    times: dict[str, list[float]] = {k: [] for k in jobs}
-    for _ in range(args.repeats):
-        for name, job in jobs.items():
-            t0 = time.perf_counter()
-            job()
-            times[name].append(time.perf_counter() - t0)
-    med = {k: statistics.median(v) for k, v in times.items()}
+    med = interleaved_medians(jobs, args.repeats)
     out = {
         "exact_ms": med["exact"] * 1e3,
         "pymunk_ms": med["pymunk"] * 1e3,

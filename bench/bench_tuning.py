@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from _timing import interleaved_medians  # noqa: E402
 
 from sim import load_preset  # noqa: E402
 from sim.linear import stability_map  # noqa: E402
@@ -34,15 +34,7 @@ def main() -> int:
         "map_60x60": lambda: stability_map(config, "position", n=60),
         "sweep_24": lambda: direction_sweep(config, 24),
     }
-    for job in jobs.values():
-        job()
-    times = {k: [] for k in jobs}
-    for _ in range(args.repeats):
-        for name, job in jobs.items():
-            t0 = time.perf_counter()
-            job()
-            times[name].append(time.perf_counter() - t0)
-    med = {k: statistics.median(v) for k, v in times.items()}
+    med = interleaved_medians(jobs, args.repeats)
     trials = len(tune(config, specs, "both").trials)
     if args.json:
         print(json.dumps({**{f"{k}_s": v for k, v in med.items()}, "tune_trials": trials,
