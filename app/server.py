@@ -77,7 +77,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = N
         while not stop.wait(0.5):
             pass
     finally:
-        dashboard.close()
+        dashboard.close()  # sessions first, so nothing is queued on a stopped server
         server.stop()
     print("omnituner: stopped", flush=True)
     return 0

@@ -58,6 +58,7 @@ class TuningSession:
         self.error: str | None = None
         self._reference_label = "pinned"
         self.ghosts: list = []
+        self.closed = False
         gui = client.gui
 
         gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
@@ -289,6 +290,8 @@ class TuningSession:
         self.status.content = status_line(result, message)
 
     def _render(self, view: View, rerun_side: bool = True) -> None:
+        if self.closed:  # the tab is gone: nothing to draw
+            return
         result = view.result
         ref = self.reference.result if self.reference is not None else None
         ghosts = tuple(self.ghosts)
@@ -308,6 +311,7 @@ class TuningSession:
             self.analysis.schedule()
 
     def close(self) -> None:
+        self.closed = True
         self.worker.close()
         self.ref_worker.close()
         self.tune.close()

@@ -424,6 +424,8 @@ class AnalysisPanel:
             else compute_analysis(config, loop)
 
     def _show(self, request, out: dict[str, Any]) -> None:
+        if self.s.closed:
+            return
         a, config, loop = out["analysis"], out["config"], out["loop"]
         kp_max, kd_max = out["range"]
         g = getattr(config.controller, loop)
