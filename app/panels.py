@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 from sim.config import (
@@ -136,8 +135,7 @@ class RobotPanel:
 
 
 class MotorPanel:
-    def __init__(self, gui, on_change: Callable[[], None],
-                 on_bulk: Callable[[Callable[[], None]], None]) -> None:
+    def __init__(self, gui, on_change: Callable[[], None]) -> None:
         with gui.add_folder("Motor", expand_by_default=False):
             self.alpha = gui.add_number("α [N/V]", 1.4543, min=0.01, max=100.0, step=0.0001)
             self.beta = gui.add_number("β [kg/s]", 9.094, min=0.01, max=1000.0, step=0.001)
@@ -154,7 +152,6 @@ class MotorPanel:
                                             "r the wheel radius")
         self.handles = [self.alpha, self.beta, self.u_max]
         _hook(self.handles, on_change)
-        self._on_bulk = on_bulk
         self.wheel_radius_mm: Callable[[], float] = lambda: 30.0
 
     def from_catalogue(self) -> MotorConfig:
@@ -256,7 +253,3 @@ class StepPanel:
         self.x.value = round(max(-2.0, min(2.0, x)), 2)
         self.y.value = round(max(-2.0, min(2.0, y)), 2)
         self.theta.value = float(round(math.degrees(theta)))
-
-
-def replace_target(step: StepConfig, target: tuple[float, float, float]) -> StepConfig:
-    return replace(step, target=target)

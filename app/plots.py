@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.config import RobotConfig
+from sim.metrics import effective_target
 from sim.runout import runout_mm
 from sim.simulate import SimResult
 
@@ -50,10 +51,8 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
     """
     j = ("x", "y", "theta").index(axis)
     t = result.t
-    target = result.config.step.target[j]
-    if axis == "theta":  # the controller goes the short way; show that set point
-        start = result.config.step.start[j]
-        target = start + math.atan2(math.sin(target - start), math.cos(target - start))
+    # the controller turns the short way: show the set point it converges to
+    target = effective_target(axis, result.config.step.start[j], result.config.step.target[j])
     y = np.where(np.isfinite(result.pose[:, j]), result.pose[:, j], 0.0)
     ghost = _resample(reference, t, reference.pose[:, j]) if reference is not None else y
     lo = np.full_like(t, spec[0] if spec else target)
@@ -121,9 +120,3 @@ def runout_plot(robot: RobotConfig) -> PlotData:
                     "width": 2, "filter": paper}},
     )
     return PlotData((n, values, values, values), series)
-
-
-def fmt(v: float | None, digits: int = 3) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "–"
-    return f"{v:.{digits}g}"

@@ -71,7 +71,7 @@ class TuningSession:
                                         name, data, save_immediately=True))
         self.controller = ControllerPanel(gui, self.changed)
         self.robot = RobotPanel(gui, self.changed)
-        self.motor = MotorPanel(gui, self.changed, self._bulk)
+        self.motor = MotorPanel(gui, self.changed)
         self.motor.wheel_radius_mm = lambda: float(self.robot.radius.value)
         self.motor.apply.on_click(lambda _e: self._use_catalogue())
         self.plant = PlantPanel(gui, self.changed)
@@ -148,10 +148,6 @@ class TuningSession:
             with self._lock:
                 self._suspend -= 1
         self.changed()
-
-    def _bulk(self, fn) -> None:
-        with self._bulk_update():
-            fn()
 
     def _show_config(self, config: Config) -> None:
         with self._lock:

@@ -283,7 +283,6 @@ class TunePanel:
                 ends.append((f"{t.loop}/{t.round}/{t.phase}", t.kp, t.kd))
         ghosts = []
         if ends:
-            gains: dict[str, np.ndarray] = {}
             base = config.controller
             cur = {"position": (base.position.kp, base.position.kd),
                    "heading": (base.heading.kp, base.heading.kd)}

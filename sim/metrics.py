@@ -54,9 +54,10 @@ def _none(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def oscillation_tol(step: float, noise: float = 0.0) -> float:
-    """Amplitude below which a residual wiggle is not called instability [m or rad]."""
-    return max(SETTLE * abs(step), 2e-3, 4.0 * noise)
+def oscillation_tol(step, noise: float = 0.0):
+    """Amplitude below which a residual wiggle is not called instability [m or rad]
+    (a float, or an array for an array of steps)."""
+    return np.maximum(np.maximum(SETTLE * np.abs(step), 2e-3), 4.0 * noise)
 
 
 def _diverging(e: np.ndarray, tol: float) -> bool:
@@ -167,7 +168,7 @@ def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
         overshoot = np.maximum(0.0, np.max(yn, axis=1) - 1.0) * 100.0
         # oscillation test of the last quarter, as in _diverging
         q = n // 4
-        tol = np.maximum(np.maximum(SETTLE * np.abs(step), 2e-3), 4.0 * noise)
+        tol = oscillation_tol(step, noise)
         if n >= 8:
             amp_last = np.max(np.abs(err[:, -q:]), axis=1)
             amp_before = np.max(np.abs(err[:, -2 * q:-q]), axis=1)
