@@ -1,0 +1,121 @@
+"""Dashboard pieces that need no browser: the worker, the plot data, the tables, the scene maths."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from app.images import polar_image, stability_image
+from app.plots import axis_plot, runout_plot, voltage_plot
+from app.scene import quat_yaw, yaw_quat
+from app.tables import metrics_table, status_line
+from app.worker import LatestWins
+from sim import simulate
+from tests.helpers import cfg
+
+
+def test_latest_wins_drops_stale_requests_and_never_runs_two_at_once():
+    running, seen, delivered = [], [], []
+    gate = threading.Event()
+    lock = threading.Lock()
+
+    def compute(req):
+        with lock:
+            running.append(req)
+            assert len(running) == 1  # never two at once
+        if req == 0:
+            gate.wait(5)
+        seen.append(req)
+        with lock:
+            running.remove(req)
+        return req * 10
+
+    w = LatestWins(compute, lambda req, out: delivered.append(out), lambda r, e: None)
+    w.submit(0)
+    time.sleep(0.05)  # 0 is running and blocked
+    for req in range(1, 20):
+        w.submit(req)  # each replaces the one waiting
+    gate.set()
+    assert w.idle(5)
+    assert seen == [0, 19] and delivered == [0, 190]
+    assert w.dropped == 18
+    w.close()
+
+
+def test_latest_wins_reports_failures_and_keeps_going():
+    errors = []
+    w = LatestWins(lambda r: 1 / r, lambda r, o: None, lambda r, e: errors.append(type(e)))
+    w.submit(0)
+    assert w.idle(5)
+    w.submit(2)
+    assert w.idle(5)
+    assert errors == [ZeroDivisionError]
+    w.close()
+
+
+def _finite_shown(plot) -> None:
+    for data, series in zip(plot.data, plot.series, strict=True):
+        if series.get("show", True):
+            assert np.all(np.isfinite(data)), series["label"]  # uPlot loses its range on NaN
+
+
+def test_plot_series_hold_no_nan_where_shown():
+    r = simulate(cfg("plant.model=exact", "controller.heading.kp=200",
+                     "controller.heading.limit=12"))
+    ref = simulate(cfg("plant.model=exact", "step.duration=1.5"))
+    for axis in ("x", "y", "theta"):
+        p = axis_plot(r, axis, ref, spec=(0.45, 0.55), ghosts=((ref.t, ref.pose),))
+        _finite_shown(p)
+        assert len(p.data) == len(p.series) == 7
+    _finite_shown(voltage_plot(r))
+
+
+def test_the_heading_set_point_is_the_one_the_controller_reaches():
+    r = simulate(cfg("plant.model=exact", "step.start=0,0,-3", "step.target=0,0,3"))
+    p = axis_plot(r, "theta")
+    assert p.data[2][0] == pytest.approx(3 - 2 * math.pi)
+
+
+def test_runout_marker_sits_at_the_current_roller_count():
+    robot = cfg("robot.rollers=12").robot
+    p = runout_plot(robot)
+    n = p.data[0]
+    (i,) = p.series[2]["points"]["filter"]
+    assert n[i] == 12
+    assert {int(n[j]) for j in p.series[3]["points"]["filter"]} == {12, 22}
+    assert p.data[1][i] == pytest.approx(0.569, abs=5e-4)
+    # a wide gap removes the counts that leave no roller, instead of NaN
+    wide = runout_plot(cfg("robot.half_gap_mm=4", "robot.rollers=12").robot)
+    assert wide.data[0].max() < math.pi * 30 / 4 and np.all(np.isfinite(wide.data[1]))
+
+
+def test_metrics_table_and_status():
+    r = simulate(cfg("plant.model=exact"))
+    html = metrics_table(r)
+    assert f'data-metric="x.overshoot_pct" data-value="{r.metrics["x"].overshoot_pct!r}"' in html
+    ref = simulate(cfg("plant.model=exact", "controller.position.kp=20"))
+    assert "(-" in metrics_table(r, ref)  # faster rise than the reference
+    assert 'data-stable="true"' in status_line(r)
+    s = status_line(r, "robot.mass must be > 0 <b>")
+    assert "robot.mass must be &gt; 0 &lt;b&gt;" in s  # escaped
+
+
+def test_yaw_quaternions_round_trip():
+    for th in np.linspace(-3.1, 3.1, 13):
+        assert quat_yaw(yaw_quat(th)) == pytest.approx(th)
+
+
+def test_images_have_the_expected_shapes_and_marks():
+    radius = np.full((60, 60), 0.9)
+    radius[:, :5] = 1.2
+    img = stability_image(radius, (150.0, 15.0), 300.0, 30.0, [(30.0, 3.0, True)])
+    assert img.shape == (300, 300, 3) and img.dtype == np.uint8
+    assert (img[150, 5] == [214, 39, 40]).all() or img[150, 5, 0] > img[150, 5, 1]  # red left
+    assert (img[150, 150] == 0).all()  # the cross at the current gains
+    pol = polar_image([(np.arange(24) * 15.0, np.full(24, 5.0), (31, 119, 180))], 10.0)
+    assert pol.shape == (300, 300, 3)
+    assert (pol[149, 149 + 71] == [31, 119, 180]).all()  # r = 5 of 10 at 0 deg
