@@ -38,10 +38,19 @@ def main() -> int:
             pg.get_by_role("tab", name="Wheels").click()
             pg.wait_for_timeout(1500)
             pg.screenshot(path=str(out / "wheels.png"))
+            pg.get_by_role("tab", name="Tune").click()
+            pg.get_by_role("button", name="Run automatic tuning").click()
+            pg.get_by_text("trials.", exact=False).first.wait_for(timeout=60_000)
+            pg.wait_for_timeout(1500)
+            pg.screenshot(path=str(out / "tune.png"))
+            pg.get_by_role("tab", name="Analysis").click()
+            pg.wait_for_selector("#ot-analysis[data-stable]", timeout=60_000)
+            pg.wait_for_timeout(1500)
+            pg.screenshot(path=str(out / "analysis.png"))
             b.close()
     finally:
         server.stop()
-    print(f"wrote {out}/dashboard.png and wheels.png")
+    print(f"wrote dashboard.png, wheels.png, tune.png and analysis.png in {out}")
     return 0
 
 
