@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any
 
 from .errors import ConfigError
+from .kinematics import check_layout
 
 MODELS = ("pymunk", "exact", "paper")
 MAPPINGS = ("projection", "decoupled", "compensated")
@@ -260,8 +261,6 @@ class Config:
         for name, cls in _SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"{name} must be a {cls.__name__}")
-        from .kinematics import check_layout  # kinematics imports nothing from here
-
         check_layout(self.robot)
         if self.plant.roller_ripple and self.plant.model == "paper":
             raise ConfigError(
@@ -407,9 +406,8 @@ def _parse_text(name: str, default: Any, text: str) -> Any:
             return tuple(float(p) for p in text.split(",") if p.strip() != "")
     except ValueError:
         pass
-    kind = {bool: "on or off", int: "an integer", float: "a number", str: "text",
-            tuple: "comma-separated numbers"}[type(default) if type(default) in
-                                               (bool, int, float, str) else tuple]
+    kinds = {bool: "on or off", int: "an integer", float: "a number", str: "text"}
+    kind = kinds.get(type(default), "comma-separated numbers")
     raise ConfigError(f"{name} must be {kind} (got {text!r})")
 
 
