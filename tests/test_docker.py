@@ -137,7 +137,12 @@ def test_the_image_recipe_replayed_outside_docker():
                             ignore=shutil.ignore_patterns("__pycache__", "screenshots"))
         venv = base / "venv"
         python = image_python(r)
-        subprocess.run([python, "-m", "venv", str(venv)], check=True)
+        made = subprocess.run([python, "-m", "venv", str(venv)], capture_output=True)
+        if made.returncode != 0 and python != sys.executable:  # e.g. no ensurepip there
+            shutil.rmtree(venv, ignore_errors=True)
+            python = sys.executable
+            made = subprocess.run([python, "-m", "venv", str(venv)], capture_output=True)
+        assert made.returncode == 0, made.stderr
         as_nobody = os.geteuid() == 0 and _others_can_run(python)
         env = dict(os.environ)
         env.update({k: v for k, v in r["env"].items()})
