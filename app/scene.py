@@ -52,7 +52,7 @@ class RobotScene:
                            opacity=0.35, position=(0.0, 0.0, 0.003))
         scene.add_line_segments("/target/heading", points=np.array([[[0, 0, 0.006],
                                                                     [0.12, 0, 0.006]]]),
-                                colors=(255, 140, 0), line_width=3.0)
+                                colors=(255, 140, 0), thickness=3.0, thickness_units="screen")
         self._path = None
         self._ref_path = None
         self._geometry: tuple | None = None
@@ -93,7 +93,7 @@ class RobotScene:
         nodes.append(s.add_line_segments(
             "/robot/heading", points=np.array([[[0, 0, R + 0.035],
                                                 [robot.body_radius + 0.05, 0, R + 0.035]]]),
-            colors=(220, 30, 30), line_width=4.0))
+            colors=(220, 30, 30), thickness=4.0, thickness_units="screen"))
         P = wheel_positions(robot.wheel_angles_deg, robot.L)
         D = drive_directions(robot.wheel_angles_deg)
         for i, (p, d) in enumerate(zip(P, D, strict=True)):
@@ -105,7 +105,7 @@ class RobotScene:
             nodes.append(s.add_line_segments(
                 f"/robot/drive{i}", points=np.array([[[p[0], p[1], 2 * R + 0.005],
                                                       [tip[0], tip[1], 2 * R + 0.005]]]),
-                colors=color, line_width=3.0))
+                colors=color, thickness=3.0, thickness_units="screen"))
         self._robot_nodes = nodes
 
     def _lines(self, xy: np.ndarray, z: float) -> np.ndarray:
@@ -129,7 +129,7 @@ class RobotScene:
             if self._path is None:
                 self._path = self.scene.add_line_segments("/path", self._lines(xy, 0.002),
                                                           colors=(31, 119, 180),
-                                                          line_width=2.5)
+                                                          thickness=2.5, thickness_units="screen")
             else:
                 self._path.points = self._lines(xy, 0.002)
         if reference is not None:
@@ -137,7 +137,7 @@ class RobotScene:
             if self._ref_path is None:
                 self._ref_path = self.scene.add_line_segments(
                     "/reference_path", self._lines(rxy, 0.001), colors=(150, 150, 150),
-                    line_width=1.5)
+                    thickness=1.5, thickness_units="screen")
             else:
                 self._ref_path.points = self._lines(rxy, 0.001)
                 self._ref_path.visible = True

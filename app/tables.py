@@ -13,7 +13,7 @@ from sim.simulate import SimResult
 
 COLUMNS = (
     ("rise_time", "rise [s]"),
-    ("settling_time", "settling [s]"),
+    ("settling_time", "settle [s]"),
     ("overshoot_pct", "overshoot [%]"),
     ("peak", "peak"),
     ("steady_state_error", "ss err"),
@@ -23,11 +23,12 @@ UNIT = {"x": "m", "y": "m", "theta": "rad"}
 
 _STYLE = (
     "<style>"
-    ".ot-metrics{border-collapse:collapse;width:100%;font-size:0.76em;"
+    ".ot-metrics{border-collapse:collapse;width:100%;font-size:0.72em;"
     "font-variant-numeric:tabular-nums}"
     ".ot-metrics th,.ot-metrics td{padding:2px 3px;text-align:right;"
     "border-bottom:1px solid rgba(128,128,128,0.25)}"
     ".ot-metrics th:first-child,.ot-metrics td:first-child{text-align:left}"
+    ".ot-metrics th:last-child,.ot-metrics td:last-child{padding-right:14px}"
     ".ot-metrics .delta{color:#777;font-size:0.9em}"
     ".ot-status{padding:6px 10px;border-radius:6px;font-weight:600;font-size:0.9em}"
     ".ot-ok{background:#e6f4ea;color:#1e6b34}"
@@ -68,8 +69,9 @@ def metrics_table(result: SimResult, reference: SimResult | None = None) -> str:
         label = "θ" if axis == "theta" else axis
         rows.append(f'<tr><td>{label} [{UNIT[axis]}]</td>{"".join(cells)}'
                     f'<td data-metric="{axis}.status">{html.escape(m.status)}</td></tr>')
-    return (f'{_STYLE}<table class="ot-metrics" id="ot-metrics"><thead><tr><th>axis</th>{head}'
-            f"<th>status</th></tr></thead><tbody>{''.join(rows)}</tbody></table>")
+    return (f'{_STYLE}<div style="overflow-x:auto"><table class="ot-metrics" id="ot-metrics">'
+            f"<thead><tr><th>axis</th>{head}<th>status</th></tr></thead>"
+            f"<tbody>{''.join(rows)}</tbody></table></div>")
 
 
 def status_line(result: SimResult | None, error: str | None = None,
