@@ -74,10 +74,19 @@ def metrics_table(result: SimResult, reference: SimResult | None = None) -> str:
             f"<tbody>{''.join(rows)}</tbody></table></div>")
 
 
-def status_line(result: SimResult | None, error: str | None = None,
-                model_note: str = "") -> str:
-    """Stable / unstable, and the last error (the last good result stays on screen)."""
+MODEL_NOTES = {
+    "pymunk": " · plant: pymunk physics",
+    "exact": " · plant: exact first-principles model",
+    "paper": " · plant: the paper's eq. (23) (symmetric damping: not exact for an "
+             "asymmetric layout)",
+}
+
+
+def status_line(result: SimResult | None, error: str | None = None) -> str:
+    """Stable / unstable with the plant in use, and the last error (the last good result
+    stays on screen)."""
     parts = [_STYLE]
+    model_note = MODEL_NOTES.get(result.config.plant.model, "") if result is not None else ""
     if result is not None:
         if result.stable:
             parts.append('<div class="ot-status ot-ok" id="ot-status" data-stable="true">'

@@ -100,6 +100,8 @@ def test_metrics_table_and_status():
     ref = simulate(cfg("plant.model=exact", "controller.position.kp=20"))
     assert "(-" in metrics_table(r, ref)  # faster rise than the reference
     assert 'data-stable="true"' in status_line(r)
+    paper = simulate(cfg("plant.model=paper", "step.duration=0.5"))
+    assert "eq. (23)" in status_line(paper) and "not exact" in status_line(paper)
     s = status_line(r, "robot.mass must be > 0 <b>")
     assert "robot.mass must be &gt; 0 &lt;b&gt;" in s  # escaped
 
