@@ -138,8 +138,8 @@ class TuningSession:
 
     # -- changes -----------------------------------------------------------------------
     @contextlib.contextmanager
-    def _bulk_update(self) -> Iterator[None]:
-        """Set many widgets without a request per widget; one request at the end."""
+    def _suspended(self) -> Iterator[None]:
+        """Widget changes inside make no simulation request."""
         with self._lock:
             self._suspend += 1
         try:
@@ -147,20 +147,21 @@ class TuningSession:
         finally:
             with self._lock:
                 self._suspend -= 1
+
+    @contextlib.contextmanager
+    def _bulk_update(self) -> Iterator[None]:
+        """Set many widgets without a request per widget; one request at the end."""
+        with self._suspended():
+            yield
         self.changed()
 
     def _show_config(self, config: Config) -> None:
-        with self._lock:
-            self._suspend += 1
-        try:
+        with self._suspended():
             self.controller.show(config.controller)
             self.robot.show(config.robot)
             self.motor.show(config.motor)
             self.plant.show(config.plant)
             self.step.show(config.step)
-        finally:
-            with self._lock:
-                self._suspend -= 1
 
     def build_config(self) -> Config:
         return Config(robot=self.robot.value(), motor=self.motor.value(),

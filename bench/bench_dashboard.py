@@ -16,7 +16,6 @@ import argparse
 import json
 import statistics
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -53,20 +52,33 @@ def expected(kp: float) -> str:
     return repr(float(m.overshoot_pct))
 
 
-def measure(page, kp: float, want: str, timeout: float = 20.0) -> float:
+def arm(page, want: str) -> None:
+    """Forget the last latency; the next one ends when the cell shows ``want``."""
     page.evaluate("(v) => { window.__ot.t0 = null; window.__ot.t1 = null; "
                   "window.__ot.expect = v; }", want)
-    box = page.locator("label", has_text="Position Kp [V/m]").first.locator(
+
+
+def type_kp(page, kp: float) -> None:
+    page.locator("label", has_text="Position Kp [V/m]").first.locator(
         "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator(
-        "input:not([type=hidden])").first
-    box.fill(f"{kp:g}")
+        "input:not([type=hidden])").first.fill(f"{kp:g}")
+
+
+def latency(page, timeout: float = 30.0) -> float:
+    """Seconds from the box's input event to the expected metrics, in the page's clock."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         r = page.evaluate("() => window.__ot")
         if r["t1"] is not None and r["t0"] is not None:
             return (r["t1"] - r["t0"]) / 1000.0
         time.sleep(0.005)
-    raise RuntimeError(f"metrics did not show Kp {kp:g} within {timeout:g} s")
+    raise RuntimeError(f"the metrics did not update within {timeout:g} s")
+
+
+def measure(page, kp: float, want: str) -> float:
+    arm(page, want)
+    type_kp(page, kp)
+    return latency(page)
 
 
 def open_tab(context, url: str):
@@ -118,28 +130,14 @@ def main() -> int:
                 c = browser.new_context(viewport=VIEWPORT)
                 pages.append(open_tab(c, server.url))
             many: list[float] = []
-            lock = threading.Lock()
-            # Playwright's sync API is single-threaded: drive the tabs round-robin, each
-            # change typed in one tab right after the other, so all are in flight at once.
+            # Playwright's sync API is single-threaded: type the change into every tab,
+            # one right after the other, so that all are in flight at once, then collect.
             for kp in kps:
                 for pg in pages:
-                    pg.evaluate("(v) => { window.__ot.t0 = null; window.__ot.t1 = null; "
-                                "window.__ot.expect = v; }", want[kp])
+                    arm(pg, want[kp])
                 for pg in pages:
-                    pg.locator("label", has_text="Position Kp [V/m]").first.locator(
-                        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
-                    ).locator("input:not([type=hidden])").first.fill(f"{kp:g}")
-                for pg in pages:
-                    deadline = time.monotonic() + 30
-                    while time.monotonic() < deadline:
-                        r = pg.evaluate("() => window.__ot")
-                        if r["t1"] is not None and r["t0"] is not None:
-                            with lock:
-                                many.append((r["t1"] - r["t0"]) / 1000.0)
-                            break
-                        time.sleep(0.005)
-                    else:
-                        raise RuntimeError("a tab did not update")
+                    type_kp(pg, kp)
+                many += [latency(pg) for pg in pages]
             out["many_tabs_median_ms"] = statistics.median(many) * 1e3
             out["many_tabs_p95_ms"] = pct(many, 0.95) * 1e3
             browser.close()

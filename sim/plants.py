@@ -199,6 +199,15 @@ class PymunkPlant:
         self.substeps = config.plant.substeps
         self.dt = config.controller.period / self.substeps
         self._lib = _chipmunk_lib(self.body, self.space) if fast else None
+        if self._lib is not None:  # Chipmunk's C functions on the raw handles
+            lib = self._lib
+            self._io = (self.body._body, self.space._space, lib.cpBodyGetVelocity,
+                        lib.cpBodyGetAngularVelocity, lib.cpBodyGetAngle, lib.cpBodySetForce,
+                        lib.cpBodySetTorque, lib.cpSpaceStep)
+        else:  # the same calls through pymunk's public properties
+            B = pymunk.Body
+            self._io = (self.body, self.space, B.velocity.fget, B.angular_velocity.fget,
+                        B.angle.fget, B.force.fset, B.torque.fset, pymunk.Space.step)
 
     def pose(self) -> tuple[float, float, float]:
         p = self.body.position
@@ -216,52 +225,38 @@ class PymunkPlant:
             self._advance_ripple(U)
             return
         # Without ripple the summed wheel force is affine in the body velocity:
-        # (F_bx, F_by, tau / L)... = α P0^T U - β P0^T P0 ν, so no per-wheel loop is needed.
+        # (F_bx, F_by, tau) = α P0^T U - β P0^T P0 ν, so no per-wheel loop is needed.
         cos, sin = math.cos, math.sin
         (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = self.K
         g0, g1, g2 = (sum(row[i] * U[i] for i in range(self.n)) for row in self.G)
-        if self._lib is not None:
-            lib, b, sp, dt = self._lib, self.body._body, self.space._space, self.dt
-            get_v, get_w, get_a = lib.cpBodyGetVelocity, lib.cpBodyGetAngularVelocity, \
-                lib.cpBodyGetAngle
-            set_f, set_t, step = lib.cpBodySetForce, lib.cpBodySetTorque, lib.cpSpaceStep
-            for _ in range(self.substeps):
-                v = get_v(b)
-                vx, vy = v.x, v.y
-                w = get_w(b)
-                th = get_a(b)
-                c, s = cos(th), sin(th)
-                vbx, vby = c * vx + s * vy, -s * vx + c * vy
-                fx = g0 + k00 * vbx + k01 * vby + k02 * w
-                fy = g1 + k10 * vbx + k11 * vby + k12 * w
-                set_f(b, (c * fx - s * fy, s * fx + c * fy))
-                set_t(b, g2 + k20 * vbx + k21 * vby + k22 * w)
-                step(sp, dt)
-            return
-        body, step = self.body, self.space.step
+        b, sp, get_v, get_w, get_a, set_f, set_t, step = self._io
+        dt = self.dt
         for _ in range(self.substeps):
-            vx, vy = body.velocity
-            w = body.angular_velocity
-            th = body.angle
+            v = get_v(b)
+            vx, vy = v.x, v.y
+            w = get_w(b)
+            th = get_a(b)
             c, s = cos(th), sin(th)
             vbx, vby = c * vx + s * vy, -s * vx + c * vy
             fx = g0 + k00 * vbx + k01 * vby + k02 * w
             fy = g1 + k10 * vbx + k11 * vby + k12 * w
-            body.force = (c * fx - s * fy, s * fx + c * fy)
-            body.torque = g2 + k20 * vbx + k21 * vby + k22 * w
-            step(self.dt)
+            set_f(b, (c * fx - s * fy, s * fx + c * fy))
+            set_t(b, g2 + k20 * vbx + k21 * vby + k22 * w)
+            step(sp, dt)
 
     def _advance_ripple(self, U: list[float]) -> None:
-        body, step, dt = self.body, self.space.step, self.dt
+        b, sp, get_v, get_w, get_a, set_f, set_t, step = self._io
+        dt = self.dt
         dx, dy, L, n = self.dx, self.dy, self.L, self.n
         aU = [self.alpha * u for u in U]
         beta, cos, sin = self.beta, math.cos, math.sin
         R, rollers, gap = self.wheel
         phi = self.phi
         for _ in range(self.substeps):
-            vx, vy = body.velocity
-            w = body.angular_velocity
-            th = body.angle
+            v = get_v(b)
+            vx, vy = v.x, v.y
+            w = get_w(b)
+            th = get_a(b)
             c, s = cos(th), sin(th)
             vbx, vby = c * vx + s * vy, -s * vx + c * vy
             fx = fy = ft = 0.0
@@ -274,9 +269,9 @@ class PymunkPlant:
                 fx += dx[i] * f
                 fy += dy[i] * f
                 ft += f
-            body.force = (c * fx - s * fy, s * fx + c * fy)
-            body.torque = L * ft
-            step(dt)
+            set_f(b, (c * fx - s * fy, s * fx + c * fy))
+            set_t(b, L * ft)
+            step(sp, dt)
 
 
 def _chipmunk_lib(body, space):
