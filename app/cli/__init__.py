@@ -1,0 +1,43 @@
+"""The ``omnituner`` command line.
+
+One module per command (or group of commands), each with a ``register(sub)`` that adds
+its parser and sets ``func``. Every error a user can cause is one line on stderr naming
+what is wrong, and exit status 2; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from sim.errors import OmnitunerError
+
+from . import analyze, kinematics, preset, runout, serve, simulate, tune
+from .common import EXIT_USAGE, Parser
+
+#: The command modules, in the order ``omnituner --help`` lists them.
+COMMANDS = (kinematics, simulate, runout, tune, analyze, preset, serve)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="omnituner", description="Tune the PD loops of an asymmetric "
+                    "omnidirectional robot (Safavi et al. 2005).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for module in COMMANDS:
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except OmnitunerError as exc:
+        print(f"omnituner: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0

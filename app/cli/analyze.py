@@ -1,0 +1,38 @@
+"""``omnituner analyze``: poles, damping and margins of the sampled loop."""
+
+from __future__ import annotations
+
+import argparse
+
+from . import common
+from .common import fmt
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from sim.linear import analyze
+
+    config = common.config_from(args)
+    a = analyze(config).to_dict()
+    if args.json:
+        print(common.dump(a))
+        return 0
+    print(f"closed loop sampled at {config.controller.rate_hz:g} Hz, linearized at theta = "
+          f"{config.step.target[2]:g} rad: {'STABLE' if a['stable'] else 'UNSTABLE'} "
+          f"(spectral radius {a['spectral_radius']:.4f})")
+    print(f"{'pole (z)':>24} {'|z|':>7} {'zeta':>7} {'wn [rad/s]':>11}")
+    for (re_, im), z, w in zip(a["poles"], a["damping"], a["natural_freq"], strict=True):
+        if abs(complex(re_, im)) < 1e-9:
+            continue  # the camera delay line's pure delays
+        print(f"{re_:+11.5f} {im:+11.5f}j {abs(complex(re_, im)):7.4f} {z:7.3f} {w:11.3f}")
+    m = a["margins"]
+    print(f"position loop (broken at world-x F): gain margin {fmt(m['gain_margin_db'], ' dB')}"
+          f", phase margin {fmt(m['phase_margin_deg'], ' deg')} at "
+          f"{fmt(m['gain_crossover_rad_s'], ' rad/s')}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("analyze", help="poles, damping and margins of the linearized loop")
+    common.add_config_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_analyze)

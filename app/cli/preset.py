@@ -1,0 +1,113 @@
+"""``omnituner preset list|show|validate|export``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from sim.errors import OmnitunerError
+
+from . import common
+
+
+def cmd_preset_list(args: argparse.Namespace) -> int:
+    lib = common.library(args)
+    rows = [{"name": n, "kind": "built-in" if lib.is_builtin(n) else "saved"}
+            for n in lib.names()]
+    if args.json:
+        print(common.dump({"presets": rows, "folder": str(lib.folder)}))
+        return 0
+    for r in rows:
+        print(f"{r['name']:32} {r['kind']}")
+    print(f"(saved presets live in {lib.folder})")
+    return 0
+
+
+def _document(args: argparse.Namespace, what: str) -> dict[str, Any]:
+    from sim.presets import preset_document
+
+    doc = common.library(args).read(what)
+    return preset_document(doc["config"], doc.get("name", ""), doc.get("note", ""),
+                           doc.get("saved_at", ""), doc.get("metrics"))
+
+
+def cmd_preset_show(args: argparse.Namespace) -> int:
+    doc = _document(args, args.name)
+    if args.json:
+        print(common.dump(doc))
+        return 0
+    c = doc["config"]
+    ctrl = c["controller"]
+    print(f"{doc['name']}: {doc.get('note', '')}")
+    if doc.get("saved_at"):
+        print(f"saved {doc['saved_at']}")
+    print(f"wheels {c['robot']['wheel_angles_deg']} deg, L {c['robot']['L']} m, "
+          f"m {c['robot']['mass']} kg, J {c['robot']['inertia']} kg m^2, "
+          f"{c['robot']['rollers']} rollers")
+    print(f"position Kp {ctrl['position']['kp']} V/m, Kd {ctrl['position']['kd']} V s/m, "
+          f"limit {ctrl['position']['limit']} V")
+    print(f"heading  Kp {ctrl['heading']['kp']} V/rad, Kd {ctrl['heading']['kd']} V s/rad, "
+          f"limit {ctrl['heading']['limit']} V")
+    print(f"{ctrl['rate_hz']} Hz, mapping {ctrl['mapping']}, derivative on "
+          f"{ctrl['derivative']}; plant {c['plant']['model']}")
+    return 0
+
+
+def cmd_preset_validate(args: argparse.Namespace) -> int:
+    from sim.presets import read_preset
+
+    doc = read_preset(args.file if ("/" in args.file or args.file.endswith(".json"))
+                      else f"./{args.file}")
+    print(f"{args.file}: a valid {doc['schema']} preset named {doc.get('name', '')!r}")
+    return 0
+
+
+def cmd_preset_export(args: argparse.Namespace) -> int:
+    from sim.export import export
+    from sim.library import atomic_write
+
+    doc = common.library(args).read(args.name)
+    name = doc.get("name") or args.name
+    try:
+        text = export(doc["config"], name, args.format, doc.get("note", ""),
+                      doc.get("metrics"), node=args.node)
+    except ValueError as exc:
+        raise OmnitunerError(str(exc)) from None
+    if args.output in (None, "-"):
+        sys.stdout.write(text)
+        return 0
+    from pathlib import Path
+
+    out = Path(args.output)
+    try:
+        atomic_write(out.parent if str(out.parent) else Path("."), out.name, text)
+    except OSError as exc:
+        raise OmnitunerError(f"cannot write {out}: {exc.strerror or exc}") from None
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("preset", help="list, show, validate and export presets")
+    psub = p.add_subparsers(dest="preset_command", required=True, parser_class=common.Parser)
+    q = psub.add_parser("list", help="built-in and saved presets")
+    common.add_presets_arg(q)
+    q.add_argument("--json", action="store_true", help="print JSON")
+    q.set_defaults(func=cmd_preset_list)
+    q = psub.add_parser("show", help="one preset")
+    q.add_argument("name", help="preset name or file")
+    common.add_presets_arg(q)
+    q.add_argument("--json", action="store_true", help="print the preset's JSON")
+    q.set_defaults(func=cmd_preset_show)
+    q = psub.add_parser("validate", help="check a preset file")
+    q.add_argument("file")
+    q.set_defaults(func=cmd_preset_validate)
+    q = psub.add_parser("export", help="export as JSON, ROS 2 YAML or a C header")
+    q.add_argument("name", metavar="NAME_OR_FILE")
+    q.add_argument("--format", required=True, choices=("json", "yaml", "c"))
+    q.add_argument("-o", "--output", default=None, help="file to write (default stdout)")
+    q.add_argument("--node", default="omnituner_controller",
+                   help="ROS 2 node name for --format yaml")
+    common.add_presets_arg(q)
+    q.set_defaults(func=cmd_preset_export)

@@ -1,0 +1,79 @@
+"""``omnituner runout``: wheel run-out against roller count."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from sim.errors import OmnitunerError
+
+from . import common
+
+
+def _parse_rollers(text: str) -> list[int]:
+    try:
+        if "-" in text.strip()[1:]:
+            lo, hi = text.split("-", 1)
+            a, b = int(lo), int(hi)
+            if a > b:
+                raise ValueError
+            return list(range(a, b + 1))
+        return [int(text)]
+    except ValueError:
+        raise OmnitunerError(
+            f"--rollers must be a count like 22 or a range like 8-30 (got {text!r})") from None
+
+
+def cmd_runout(args: argparse.Namespace) -> int:
+    from sim import runout as ro
+
+    counts = _parse_rollers(args.rollers)
+    for n in counts:
+        if n < 3 or n > 200:
+            raise OmnitunerError(f"--rollers must be between 3 and 200 (got {n})")
+    if not (math.isfinite(args.radius_mm) and args.radius_mm > 0):
+        raise OmnitunerError(f"--radius-mm must be a positive number (got {args.radius_mm:g})")
+    kw = dict(half_gap_mm=args.half_gap_mm, profile=args.profile,
+              roller_radius_mm=args.roller_radius_mm)
+    assumption = ("flat-chord rollers (the paper's formula, eqs. 1-5)" if args.profile == "chord"
+                  else "round rollers of radius r: (R - r)(1 - cos(pi/n))")
+    if len(counts) == 1 and "-" not in args.rollers:
+        n = counts[0]
+        value = ro.runout_mm(args.radius_mm, n, **kw)
+        numeric = ro.runout_numeric(args.radius_mm, n, **kw)
+        if args.json:
+            print(common.dump({"runout_mm": value, "numeric_mm": numeric, "rollers": n,
+                         "radius_mm": args.radius_mm, "half_gap_mm": args.half_gap_mm,
+                         "profile": args.profile}))
+        else:
+            print(f"run-out {value:.4f} mm (rolled numerically: {numeric:.4f} mm) for {n} "
+                  f"rollers on R = {args.radius_mm:g} mm, {assumption}")
+        return 0
+    table = ro.runout_table(args.radius_mm, counts, **kw)
+    if not table:
+        raise OmnitunerError(f"no roller count in {args.rollers} leaves room for rollers with "
+                             f"--half-gap-mm {args.half_gap_mm:g}")
+    if args.json:
+        print(common.dump({"radius_mm": args.radius_mm, "half_gap_mm": args.half_gap_mm,
+                     "profile": args.profile,
+                     "table": [{"rollers": n, "runout_mm": v} for n, v in table]}))
+    else:
+        print(f"R = {args.radius_mm:g} mm, c = {args.half_gap_mm:g} mm, {assumption}")
+        print(f"{'rollers':>8}  {'run-out':>10}")
+        for n, v in table:
+            print(f"{n:>8}  {v:>7.4f} mm")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("runout", help="wheel run-out against roller count (eqs. 1-5)")
+    p.add_argument("--radius-mm", type=float, required=True, help="wheel radius R [mm]")
+    p.add_argument("--rollers", required=True, help="roller count, or a range like 8-30")
+    p.add_argument("--half-gap-mm", type=float, default=2.0,
+                   help="c: arc from gap middle to roller end [mm] (default 2)")
+    p.add_argument("--profile", choices=("chord", "round"), default="chord",
+                   help="roller profile (default chord: the paper's formula)")
+    p.add_argument("--roller-radius-mm", type=float, default=None,
+                   help="round profile: roller radius [mm] (default: touching rollers)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_runout)

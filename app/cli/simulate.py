@@ -1,0 +1,67 @@
+"""``omnituner simulate``: one step response, closed or open loop."""
+
+from __future__ import annotations
+
+import argparse
+
+from sim.errors import OmnitunerError
+
+from . import common
+from .common import fmt
+
+
+def _parse_voltages(text: str) -> list[float]:
+    try:
+        values = [float(p) for p in text.split(",") if p.strip()]
+    except ValueError:
+        raise OmnitunerError(f"--voltages must be comma-separated numbers (got {text!r})") from None
+    if not values:
+        raise OmnitunerError("--voltages needs one value per wheel, e.g. --voltages 6,-6,0")
+    return values
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from sim import simulate
+
+    config = common.config_from(args)
+    voltages = None
+    if args.open_loop:
+        if args.voltages is None:
+            raise OmnitunerError("--open-loop needs --voltages U1,U2,... (one per wheel)")
+        voltages = _parse_voltages(args.voltages)
+    elif args.voltages is not None:
+        raise OmnitunerError("--voltages only applies with --open-loop")
+    result = simulate(config, voltages)
+    if args.json:
+        out = result.to_dict()
+        out["model"] = config.plant.model
+        print(common.dump(out))
+        return 0
+    p = result.pose[-1]
+    kind = "open loop" if args.open_loop else "closed loop"
+    print(f"{kind}, plant {config.plant.model}, {config.step.duration:g} s at "
+          f"{config.controller.rate_hz:g} Hz, mapping {config.controller.mapping}")
+    print(f"start  {common.pose_text(config.step.start)}")
+    print(f"target {common.pose_text(config.step.target)}")
+    print(f"final  {common.pose_text(p)}")
+    if not args.open_loop:
+        print(f"{'axis':6} {'rise':>8} {'settle':>8} {'overshoot':>10} {'peak':>9} "
+              f"{'ss error':>10} {'coupling':>9}  status")
+        for axis, m in result.metrics.items():
+            unit = "rad" if axis == "theta" else "m"
+            print(f"{axis:6} {fmt(m.rise_time, ' s'):>8} {fmt(m.settling_time, ' s'):>8} "
+                  f"{fmt(m.overshoot_pct, ' %'):>10} {fmt(m.peak, ' ' + unit):>9} "
+                  f"{fmt(m.steady_state_error, ' ' + unit):>10} "
+                  f"{fmt(m.coupling, ' ' + unit):>9}  {m.status}")
+        print("stable" if result.stable else "UNSTABLE")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="run one step response")
+    common.add_config_args(p)
+    p.add_argument("--open-loop", action="store_true",
+                   help="hold --voltages for step.duration, no controller")
+    p.add_argument("--voltages", help="open-loop wheel voltages U1,U2,... [V]")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_simulate)

@@ -1,0 +1,43 @@
+"""``omnituner tune``: the paper's Kp-then-Kd procedure."""
+
+from __future__ import annotations
+
+import argparse
+
+from . import common
+from .common import fmt
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from sim.tuning import Specs, tune
+
+    config = common.config_from(args)
+    specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
+                  settling_time=args.settling_time)
+    result = tune(config, specs, args.loop)
+    if args.json:
+        print(common.dump(result.to_dict()))
+        return 0
+    print(f"the paper's procedure on the {args.loop} loop(s): rise <= {specs.rise_time:g} s, "
+          f"overshoot <= {specs.overshoot_pct:g} %"
+          + (f", settling <= {specs.settling_time:g} s" if specs.settling_time else ""))
+    for t in result.trials:
+        m = t.metrics
+        print(f"  {t.loop:8} round {t.round} {t.phase}: Kp {t.kp:8.3f} Kd {t.kd:7.3f}  rise "
+              f"{fmt(m['rise_time'], ' s'):>8} overshoot {fmt(m['overshoot_pct'], ' %'):>8}"
+              f"  {m['status']}")
+    for loop, (kp, kd) in result.gains.items():
+        print(f"{loop}: Kp {kp:.4g}, Kd {kd:.4g} ({'met' if result.loop_met[loop] else 'NOT met'})")
+    print("; ".join(result.messages))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("tune", help="the paper's Kp-then-Kd tuning procedure")
+    common.add_config_args(p)
+    p.add_argument("--loop", choices=("position", "heading", "both"), default="both")
+    p.add_argument("--rise-time", type=float, default=0.5, help="target rise time [s]")
+    p.add_argument("--overshoot", type=float, default=10.0, help="overshoot ceiling [%%]")
+    p.add_argument("--settling-time", type=float, default=None, help="settling target [s]")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_tune)
