@@ -20,6 +20,7 @@ from typing import Any
 
 from .errors import ConfigError
 from .kinematics import check_layout
+from .limits import LIMITS, POSE_LIMITS
 
 MODELS = ("pymunk", "exact", "paper")
 MAPPINGS = ("projection", "decoupled", "compensated")
@@ -57,6 +58,17 @@ def _integer(name: str, value: int, lo: int, hi: int) -> None:
         raise ConfigError(f"{name} must be between {lo} and {hi} (got {value})")
 
 
+def _ranged(name: str, value: float) -> None:
+    """``value`` within the range :data:`sim.limits.LIMITS` gives ``name``."""
+    LIMITS[name].check(name, value)
+
+
+def _ranged_int(name: str, value: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise ConfigError(f"{name} must be an integer (got {value!r})")
+    _ranged(name, value)
+
+
 def _choice(name: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ConfigError(f"{name} must be one of {', '.join(choices)} (got {value!r})")
@@ -65,10 +77,8 @@ def _choice(name: str, value: str, choices: tuple[str, ...]) -> None:
 def _pose(name: str, value: tuple[float, ...]) -> None:
     if not isinstance(value, tuple) or len(value) != 3:
         raise ConfigError(f"{name} must be three numbers x [m], y [m], theta [rad] (got {value!r})")
-    for axis, v in zip(("x", "y", "theta"), value, strict=True):
-        _finite(f"{name}.{axis}", v)
-        if abs(v) > 100:
-            raise ConfigError(f"{name}.{axis} must be within ±100 (got {v!r})")
+    for axis, v, r in zip(("x", "y", "theta"), value, POSE_LIMITS, strict=True):
+        r.check(f"{name}.{axis}", v)
 
 
 @dataclass(frozen=True)
@@ -94,16 +104,14 @@ class RobotConfig:
                 f"(got {len(angles)})"
             )
         for i, a in enumerate(angles):
-            _finite(f"robot.wheel_angles_deg[{i}]", a)
-            if abs(a) > 360:
-                raise ConfigError(f"robot.wheel_angles_deg[{i}] must be within ±360 (got {a})")
-        _positive("robot.L", self.L, 2.0)
-        _positive("robot.mass", self.mass, 1000.0)
-        _positive("robot.inertia", self.inertia, 1000.0)
-        _positive("robot.wheel_radius_mm", self.wheel_radius_mm, 500.0)
-        _integer("robot.rollers", self.rollers, 3, 200)
-        _non_negative("robot.half_gap_mm", self.half_gap_mm)
-        _positive("robot.body_radius", self.body_radius, 5.0)
+            LIMITS["robot.wheel_angles_deg"].check(f"robot.wheel_angles_deg[{i}]", a)
+        _ranged("robot.L", self.L)
+        _ranged("robot.mass", self.mass)
+        _ranged("robot.inertia", self.inertia)
+        _ranged("robot.wheel_radius_mm", self.wheel_radius_mm)
+        _ranged_int("robot.rollers", self.rollers)
+        _ranged("robot.half_gap_mm", self.half_gap_mm)
+        _ranged("robot.body_radius", self.body_radius)
         if self.half_angle_rad <= 0:
             raise ConfigError(
                 f"robot.half_gap_mm = {self.half_gap_mm:g} mm leaves no roller: with "
@@ -130,9 +138,9 @@ class MotorConfig:
     u_max: float = 12.0  # [V] supply voltage; |U_i| is clipped to it
 
     def __post_init__(self) -> None:
-        _positive("motor.alpha", self.alpha, 1e4)
-        _positive("motor.beta", self.beta, 1e5)
-        _positive("motor.u_max", self.u_max, 1000.0)
+        _ranged("motor.alpha", self.alpha)
+        _ranged("motor.beta", self.beta)
+        _ranged("motor.u_max", self.u_max)
 
     @classmethod
     def from_catalogue(
@@ -188,12 +196,9 @@ class ControllerConfig:
             g = getattr(self, loop)
             if not isinstance(g, PDGains):
                 raise ConfigError(f"controller.{loop} must have kp, kd and limit")
-            _non_negative(f"controller.{loop}.kp", g.kp, 1e5)
-            _non_negative(f"controller.{loop}.kd", g.kd, 1e4)
-            _positive(f"controller.{loop}.limit", g.limit, 1e4)
-        _positive("controller.rate_hz", self.rate_hz, 1000.0)
-        if self.rate_hz < 1.0:
-            raise ConfigError(f"controller.rate_hz must be at least 1 Hz (got {self.rate_hz})")
+            for part in ("kp", "kd", "limit"):
+                _ranged(f"controller.{loop}.{part}", getattr(g, part))
+        _ranged("controller.rate_hz", self.rate_hz)
         _choice("controller.mapping", self.mapping, MAPPINGS)
         _choice("controller.derivative", self.derivative, DERIVATIVES)
 
@@ -220,10 +225,10 @@ class PlantConfig:
 
     def __post_init__(self) -> None:
         _choice("plant.model", self.model, MODELS)
-        _integer("plant.substeps", self.substeps, 1, 1000)
-        _non_negative("plant.camera_noise_pos", self.camera_noise_pos, 1.0)
-        _non_negative("plant.camera_noise_heading", self.camera_noise_heading, 1.0)
-        _integer("plant.camera_latency", self.camera_latency, 0, 50)
+        _ranged_int("plant.substeps", self.substeps)
+        _ranged("plant.camera_noise_pos", self.camera_noise_pos)
+        _ranged("plant.camera_noise_heading", self.camera_noise_heading)
+        _ranged_int("plant.camera_latency", self.camera_latency)
         if not isinstance(self.roller_ripple, bool):
             raise ConfigError(f"plant.roller_ripple must be on or off (got {self.roller_ripple!r})")
         if not isinstance(self.walls, bool):
@@ -244,7 +249,7 @@ class StepConfig:
     def __post_init__(self) -> None:
         _pose("step.start", self.start)
         _pose("step.target", self.target)
-        _positive("step.duration", self.duration, 60.0)
+        _ranged("step.duration", self.duration)
 
 
 @dataclass(frozen=True)
@@ -343,7 +348,8 @@ def _from_mapping(cls: type, data: Any, prefix: str, default: Any) -> Any:
     names = {f.name for f in fields(cls)}
     for key in data:
         if key not in names:
-            raise ConfigError(f"unknown field {prefix}.{key}; {prefix} has {_field_list(cls)}")
+            raise ConfigError(f"unknown field {prefix}.{_shown(key)}; {prefix} has "
+                              f"{_field_list(cls)}")
     kwargs = {}
     for f in fields(cls):
         current = getattr(default, f.name)
@@ -360,6 +366,11 @@ def _from_mapping(cls: type, data: Any, prefix: str, default: Any) -> Any:
         raise ConfigError(f"{prefix}: {exc}") from None
 
 
+def _shown(key: Any) -> str:
+    """A key from a file as it can be shown in one line (quoted when not a plain name)."""
+    return key if isinstance(key, str) and key.isidentifier() and key.isascii() else repr(key)
+
+
 def _field_list(cls: type) -> str:
     return ", ".join(f.name for f in fields(cls))
 
@@ -371,7 +382,7 @@ def from_dict(data: Any, base: Config | None = None) -> Config:
         raise ConfigError("a config must be an object with fields " + _field_list(Config))
     for key in data:
         if key not in _SECTIONS:
-            raise ConfigError(f"unknown section {key!r}; sections are {', '.join(_SECTIONS)}")
+            raise ConfigError(f"unknown section {_shown(key)}; sections are {', '.join(_SECTIONS)}")
     parts = {
         name: _from_mapping(cls, data[name], name, getattr(base, name)) if name in data
         else getattr(base, name)

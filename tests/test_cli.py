@@ -66,7 +66,7 @@ def test_runout_json_and_table(capsys):
 @pytest.mark.parametrize("argv, match", [
     (["simulate", "--set", "controller.position.kpp=1"], "unknown key"),
     (["simulate", "--set", "robot.wheel_angles_deg=5,5,5"], "singular"),
-    (["simulate", "--set", "robot.mass=-2"], "robot.mass must be > 0"),
+    (["simulate", "--set", "robot.mass=-2"], "robot.mass must be between 0.2 and 100 kg"),
     (["simulate", "--preset", "/nonexistent/p.json"], "no such file"),
     (["simulate", "--open-loop"], "--voltages"),
     (["simulate", "--open-loop", "--voltages", "a,b"], "comma-separated"),

@@ -62,7 +62,7 @@ def test_dotted_overrides(override, expect):
     ("controller.position.kpp=3", "unknown key controller.position.kpp; controller.position has"),
     ("nosuch=1", "unknown key nosuch"),
     ("controller.position=3", "is a section"),
-    ("robot.mass=-1", "robot.mass must be > 0"),
+    ("robot.mass=-1", "robot.mass must be between 0.2 and 100 kg"),
     ("robot.mass=nan", "robot.mass must be a finite number"),
     ("robot.mass=heavy", "robot.mass must be a number"),
     ("robot.rollers=2.5", "robot.rollers must be an integer"),
@@ -71,8 +71,8 @@ def test_dotted_overrides(override, expect):
     ("step.target=1,2", "step.target must be three numbers"),
     ("robot.wheel_angles_deg=0,90", "3 to 6 wheels"),
     ("robot.wheel_angles_deg=0,0,0", "singular"),
-    ("robot.half_gap_mm=9", "leaves no roller"),
-    ("controller.rate_hz=0", "controller.rate_hz must be > 0"),
+    ("robot.half_gap_mm=4.5", "leaves no roller"),
+    ("controller.rate_hz=0", "controller.rate_hz must be between 5 and 500 Hz"),
     ("noequals", "KEY=VALUE"),
 ])
 def test_bad_overrides_name_what_is_wrong(override, match):
@@ -129,7 +129,7 @@ def test_preset_files_are_data_and_are_checked(tmp_path):
         ('{"schema": "other/1", "config": {}}', "schema"),
         ('{"schema": "omnituner.preset/1", "config": {"robot": {"mass": NaN}}}', "NaN"),
         ('{"schema": "omnituner.preset/1", "config": {"robot": {"mass": -3}}}',
-         "config.robot.mass must be > 0"),
+         "config.robot.mass must be between 0.2 and 100 kg"),
         ('{"schema": "omnituner.preset/1", "config": {}, "extra": 1}', "unknown field 'extra'"),
         ('[1, 2]', "must be a JSON object"),
     ]:

@@ -17,7 +17,7 @@ def test_derivative_on_measurement_has_no_kick_on_the_first_sample():
     config = cfg("plant.model=exact", "step.target=0.05,0,0", "controller.position.kd=8")
     u_meas = PDController(config).step((0.0, 0.0, 0.0))
     config_e = cfg("plant.model=exact", "step.target=0.05,0,0", "controller.position.kd=8",
-                   "controller.derivative=error", "controller.position.limit=1000")
+                   "controller.derivative=error", "controller.position.limit=48")
     u_err = PDController(config_e).step((0.0, 0.0, 0.0))
     D = drive_directions(config.robot.wheel_angles_deg)
     # measurement: only Kp e = 60 * 0.05 = 3 V along x
@@ -50,7 +50,7 @@ def test_heading_limiter_and_supply_clip():
                  "step.target=0,0,1", "controller.position.kp=0")
     np.testing.assert_allclose(PDController(config).step((0, 0, 0)), [3.0, 3.0, 3.0])
     config = cfg("plant.model=exact", "controller.heading.kp=100",
-                 "controller.heading.limit=50", "step.target=0,0,1", "controller.position.kp=0")
+                 "controller.heading.limit=48", "step.target=0,0,1", "controller.position.kp=0")
     np.testing.assert_allclose(PDController(config).step((0, 0, 0)), [12.0, 12.0, 12.0])
 
 
@@ -142,6 +142,6 @@ def test_camera_noise_is_seeded():
 
 def test_voltages_never_exceed_the_supply():
     r = simulate(cfg("plant.model=exact", "controller.position.kp=500",
-                     "controller.position.limit=100", "step.target=2,1,3"))
+                     "controller.position.limit=48", "step.target=2,1,3"))
     assert np.abs(r.u).max() <= 12.0 + 1e-12
     assert np.abs(r.u).max() == pytest.approx(12.0)

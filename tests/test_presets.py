@@ -185,7 +185,7 @@ def test_hostile_presets_give_a_clear_error_never_a_crash(data):
 
 
 @pytest.mark.parametrize("mutate, match", [
-    (lambda d: d["config"]["robot"].update(mass=-3.0), "config.robot.mass must be > 0"),
+    (lambda d: d["config"]["robot"].update(mass=-3.0), "config.robot.mass must be between 0.2"),
     (lambda d: d["config"]["robot"].update(wheel_angles_deg=[0, 0, 0]), "singular"),
     (lambda d: d["config"]["controller"]["position"].update(kp="sixty"),
      "controller.position.kp must be a number"),
@@ -277,6 +277,6 @@ def test_cli_preset_commands(tmp_path, capsys):
     bad.write_text('{"schema": "omnituner.preset/1", "config": {"robot": {"mass": -1}}}')
     assert main(["preset", "validate", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert "robot.mass must be > 0" in err and err.count("\n") == 1
+    assert "robot.mass must be between" in err and err.count("\n") == 1
     assert main(["preset", "validate", str(lib / "mine.json")]) == 0
     assert main(["kinematics", "--preset", str(bad)]) == 2
