@@ -22,12 +22,17 @@ from sim.library import PresetLibrary
 from sim.presets import DEFAULT_PRESET
 from sim.simulate import SimResult, simulate
 
-from .panels import ControllerPanel, MotorPanel, PlantPanel, RobotPanel, StepPanel
-from .plots import SECONDS, axis_plot, runout_plot, voltage_plot
-from .presets_panel import PresetsPanel
-from .scene import RobotScene
-from .tables import metrics_table, status_line
-from .tune_panel import AnalysisPanel, TunePanel
+from .panels.analysis import AnalysisPanel
+from .panels.controller import ControllerPanel
+from .panels.motor import MotorPanel
+from .panels.plant import PlantPanel
+from .panels.presets import PresetsPanel
+from .panels.robot import RobotPanel
+from .panels.step import StepPanel
+from .panels.tune import TuneHooks, TunePanel
+from .views.plots import SECONDS, axis_plot, runout_plot, voltage_plot
+from .views.scene import RobotScene
+from .views.tables import metrics_table, status_line
 from .worker import LatestWins
 
 PLOT_ASPECT = 2.6
@@ -116,10 +121,21 @@ class TuningSession:
                                              title="Run-out against roller count [mm]",
                                              scales={"x": {"time": False}}, aspect=PLOT_ASPECT)
             self.runout_note = gui.add_markdown(self._runout_text(first.config))
+        cid = self.client.client_id
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):
-            self.tune = TunePanel(gui, self)
+            self.tune = TunePanel(gui, TuneHooks(
+                build_config=self.build_config,
+                current_result=lambda: self.current.result if self.current else None,
+                refresh=self.refresh, set_gains=self.set_gains, apply_gains=self.apply_gains,
+                set_ghosts=self.set_ghosts, lock_kd=self.controller.lock_kd),
+                name=f"tuner-{cid}")
+            for loop in ("position", "heading"):
+                self.controller.kd_handle(loop).on_update(
+                    lambda _e, loop=loop: self.tune.kd_changed(
+                        loop, float(self.controller.kd_handle(loop).value)))
         with self.panel.add_tab("Analysis", viser.Icon.CHART_DOTS):
-            self.analysis = AnalysisPanel(gui, self)
+            self.analysis = AnalysisPanel(gui, self.build_config, self.client.atomic,
+                                          self.offload, name=f"analysis-{cid}")
         gui.main_panel.dock_left()
         gui.main_panel.set_width(400)
         self.panel.dock_right()

@@ -393,3 +393,59 @@ def describe_change(gain: str, old: float, new: float, before: dict[str, Any],
     agree = all(w in expected for w in words)
     return line + f" — {', '.join(words)}" + (" (as Table 1 says)" if agree else
                                               " (not what Table 1 says)")
+
+
+# --- what the dashboard shows of a tuning run ----------------------------------------
+
+AXES_OF = {"position": ("x", "y"), "heading": ("theta",)}
+MAX_GHOSTS = 8  # [-] phase ends drawn as ghost traces
+
+
+def loop_metrics(result, loop: str) -> dict[str, Any]:
+    """Worst metrics over the axes of ``loop`` that have a step in ``result`` (a
+    :class:`~sim.simulate.SimResult`), as :func:`evaluate` reports them for a trial."""
+    ms = [result.metrics[a] for a in AXES_OF[loop] if result.metrics[a].status != "no step"]
+    if not ms:
+        return {"rise_time": None, "overshoot_pct": None, "settling_time": None,
+                "stable": result.stable}
+
+    def worst(key: str) -> float | None:
+        vals = [getattr(m, key) for m in ms]
+        return None if any(v is None for v in vals) else max(vals)
+
+    return {"rise_time": worst("rise_time"), "overshoot_pct": worst("overshoot_pct"),
+            "settling_time": worst("settling_time"), "stable": result.stable}
+
+
+@dataclass(frozen=True)
+class Ghost:
+    """The pose trace of the gains at the end of one phase of a tuning run."""
+
+    label: str  # "loop/round/phase"
+    t: np.ndarray  # [s]
+    pose: np.ndarray  # (samples, 3): x [m], y [m], theta [rad]
+
+
+def ghost_trials(config: Config, result: TuneResult) -> list[Ghost]:
+    """The gains at the end of each phase of ``result`` simulated on ``config``'s own
+    step (both loops' gains as they stood then), the last :data:`MAX_GHOSTS`."""
+    ends: list[tuple[str, float, float]] = []
+    for t in result.trials:
+        key = f"{t.loop}/{t.round}/{t.phase}"
+        if ends and ends[-1][0] == key:
+            ends[-1] = (key, t.kp, t.kd)
+        else:
+            ends.append((key, t.kp, t.kd))
+    if not ends:
+        return []
+    base = config.controller
+    cur = {loop: (getattr(base, loop).kp, getattr(base, loop).kd) for loop in LOOPS}
+    cols: dict[str, list[float]] = {f"{loop}.{g}": [] for loop in LOOPS for g in ("kp", "kd")}
+    for key, kp, kd in ends:
+        cur[key.split("/")[0]] = (kp, kd)
+        for loop in LOOPS:
+            cols[f"{loop}.kp"].append(cur[loop][0])
+            cols[f"{loop}.kd"].append(cur[loop][1])
+    batch = simulate_batch(config, {k: np.array(v) for k, v in cols.items()})
+    ghosts = [Ghost(ends[i][0], batch.t, batch.pose[i]) for i in range(len(batch))]
+    return ghosts[-MAX_GHOSTS:]

@@ -9,12 +9,13 @@ import time
 import numpy as np
 import pytest
 
-from app.images import polar_image, stability_image
-from app.plots import axis_plot, runout_plot, voltage_plot
-from app.scene import quat_yaw, yaw_quat
-from app.tables import metrics_table, status_line
+from app.views.images import polar_image, stability_image
+from app.views.plots import axis_plot, runout_plot, voltage_plot
+from app.views.scene import quat_yaw, yaw_quat
+from app.views.tables import metrics_table, status_line
 from app.worker import LatestWins
 from sim import simulate
+from sim.tuning import Ghost
 from tests.helpers import cfg
 
 
@@ -68,7 +69,7 @@ def test_plot_series_hold_no_nan_where_shown():
                      "controller.heading.limit=12"))
     ref = simulate(cfg("plant.model=exact", "step.duration=1.5"))
     for axis in ("x", "y", "theta"):
-        p = axis_plot(r, axis, ref, spec=(0.45, 0.55), ghosts=((ref.t, ref.pose),))
+        p = axis_plot(r, axis, ref, spec=(0.45, 0.55), ghosts=(Ghost("trial", ref.t, ref.pose),))
         _finite_shown(p)
         assert len(p.data) == len(p.series) == 7
     _finite_shown(voltage_plot(r))

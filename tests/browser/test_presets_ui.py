@@ -34,7 +34,7 @@ def test_an_uploaded_bad_file_shows_its_error_and_the_session_keeps_working(page
     upload(page, tmp_path, "bad.json", json.dumps(doc))
     err = page.locator("#ot-preset-error")
     err.wait_for(timeout=15_000)
-    assert "config.robot.mass must be > 0" in err.inner_text()
+    assert "config.robot.mass must be between 0.2" in err.inner_text()
     shot(page, "upload-error")
     upload(page, tmp_path, "junk.json", "{not json")
     page.get_by_text("not valid JSON").wait_for(timeout=15_000)

@@ -16,6 +16,7 @@ from sim.config import RobotConfig
 from sim.metrics import effective_target
 from sim.runout import runout_mm
 from sim.simulate import SimResult
+from sim.tuning import Ghost
 
 AXIS_LABEL = {"x": "x [m]", "y": "y [m]", "theta": "θ [rad]"}
 AXIS_COLOR = {"x": "#1f77b4", "y": "#2ca02c", "theta": "#d62728"}
@@ -42,12 +43,12 @@ def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
 
 def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
               spec: tuple[float, float] | None = None,
-              ghosts: tuple[tuple[np.ndarray, np.ndarray], ...] = ()) -> PlotData:
+              ghosts: tuple[Ghost, ...] = ()) -> PlotData:
     """Response of one axis with its set point, the reference ghost and spec lines.
 
     ``spec`` = (lower, upper) horizontal lines (the 90 % rise level and the overshoot
-    ceiling of the tuning specs), optional. ``ghosts`` = (t, pose) traces of tuning
-    trials, drawn thin and light.
+    ceiling of the tuning specs), optional. ``ghosts``: the traces of tuning trials
+    (:func:`sim.tuning.ghost_trials`), drawn thin and light.
     """
     j = ("x", "y", "theta").index(axis)
     t = result.t
@@ -68,9 +69,9 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
     )
     data = [t, y, np.full_like(t, target), ghost, lo, hi]
     series = list(series)
-    for i, (gt, gpose) in enumerate(ghosts):
-        col = np.where(np.isfinite(gpose[:, j]), gpose[:, j], 0.0)
-        data.append(np.interp(t, gt, col))
+    for i, g in enumerate(ghosts):
+        col = np.where(np.isfinite(g.pose[:, j]), g.pose[:, j], 0.0)
+        data.append(np.interp(t, g.t, col))
         series.append({"label": f"trial {i + 1}", "stroke": "rgba(150, 110, 200, 0.45)",
                        "width": 1})
     return PlotData(tuple(data), tuple(series))

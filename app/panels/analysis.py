@@ -1,0 +1,187 @@
+"""The Analysis tab of one session: stability (poles, margins, the Kp-Kd map), Table 1
+measured, and the overshoot against the direction of travel.
+
+The report (:func:`sim.analysis.analysis_report`) is recomputed on the panel's own
+worker, in the offload process when there is one, once the settings have rested, so
+it never slows a slider drag.
+"""
+
+from __future__ import annotations
+
+import html
+import threading
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+
+import numpy as np
+
+from sim.analysis import AnalysisReport, analysis_report, step_length
+from sim.config import Config
+from sim.errors import OmnitunerError
+
+from ..views.images import polar_image, stability_image
+from ..worker import LatestWins
+
+ANALYSIS_DELAY = 1.0  # [s] settings at rest before the analysis reruns
+MAPPING_COLORS = {"projection": (31, 119, 180), "decoupled": (255, 127, 14),
+                  "compensated": (44, 160, 44)}
+
+
+class AnalysisPanel:
+    """Stability (poles, margins, Kp-Kd map), Table 1 measured, direction sweep."""
+
+    def __init__(self, gui, build_config: Callable[[], Config],
+                 atomic: Callable[[], AbstractContextManager], offload=None,
+                 name: str = "analysis") -> None:
+        self._build_config = build_config
+        self._atomic = atomic  # one page update for the whole report
+        self._offload = offload  # app.offload.Offloader, or None to compute in-thread
+        self.closed = False
+        self._timer: threading.Timer | None = None
+        self.loop = gui.add_dropdown("Loop analysed", ("position", "heading"),
+                                     initial_value="position")
+        self.summary = gui.add_html("<div id='ot-analysis'>…</div>")
+        with gui.add_folder("Kp–Kd stability map"):
+            self.map_image = gui.add_image(np.full((300, 300, 3), 255, np.uint8),
+                                           format="png")
+            self.map_note = gui.add_markdown("")
+        with gui.add_folder("Table 1, measured"):
+            empty = (np.array([0.0, 1.0]), np.array([0.0, 0.0]), np.array([0.0, 0.0]),
+                     np.array([0.0, 0.0]))
+            self.kp_plot = gui.add_uplot(empty, self._sweep_series("Kp"),
+                                         title="against Kp (Kd = 0)", scales=self._scales(),
+                                         axes=self._axes("Kp"), aspect=2.2)
+            self.kd_plot = gui.add_uplot(empty, self._sweep_series("Kd"),
+                                         title="against Kd (current Kp)", scales=self._scales(),
+                                         axes=self._axes("Kd"), aspect=2.2)
+            self.sweep_note = gui.add_markdown("")
+        with gui.add_folder("Direction of travel"):
+            self.polar = gui.add_image(np.full((300, 300, 3), 255, np.uint8), format="png")
+            self.polar_note = gui.add_markdown("")
+        self.loop.on_update(lambda _e: self.schedule(0.0))
+        self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
+
+    @staticmethod
+    def _scales() -> dict:
+        return {"x": {"time": False}, "s": {"auto": True}, "%": {"auto": True}}
+
+    @staticmethod
+    def _axes(gain: str) -> tuple:
+        return ({"label": gain}, {"scale": "s", "label": "rise [s]"},
+                {"scale": "%", "side": 1, "label": "overshoot [%]", "grid": {"show": False}})
+
+    @staticmethod
+    def _sweep_series(gain: str, unstable: tuple[int, ...] = ()) -> tuple:
+        return ({"label": gain},
+                {"label": "rise [s]", "scale": "s", "stroke": "#1f77b4", "width": 2,
+                 "points": {"show": False}},
+                {"label": "overshoot [%]", "scale": "%", "stroke": "#ff7f0e", "width": 2,
+                 "points": {"show": False}},
+                {"label": "unstable", "scale": "%", "stroke": "#d62728", "width": 0,
+                 "points": {"show": True, "size": 7, "fill": "#d62728", "stroke": "#d62728",
+                            "filter": unstable}})
+
+    def schedule(self, delay: float = ANALYSIS_DELAY) -> None:
+        """Rerun the analysis once the settings have rested ``delay`` seconds."""
+        if self._timer is not None:
+            self._timer.cancel()
+        self._timer = threading.Timer(delay, self._fire)
+        self._timer.daemon = True
+        self._timer.start()
+
+    def _fire(self) -> None:
+        try:
+            config = self._build_config()
+        except OmnitunerError:
+            return
+        self.worker.submit((config, str(self.loop.value)))
+
+    def _compute(self, request) -> AnalysisReport:
+        config, loop = request
+        if self._offload is not None:
+            return self._offload.run(analysis_report, config, loop)
+        return analysis_report(config, loop)
+
+    def _show(self, request, out: AnalysisReport) -> None:
+        if self.closed:
+            return
+        a, config, loop = out.analysis, out.config, out.loop
+        kp_max, kd_max = out.kp_max, out.kd_max
+        g = getattr(config.controller, loop)
+        samples = [(s.kp, s.kd, s.stable) for s in out.samples]
+        img = stability_image(out.map.radius, (g.kp, g.kd), kp_max, kd_max, samples)
+        m = a.to_dict()["margins"]
+        dominant = [i for i in range(len(a.poles)) if abs(a.poles[i]) > 1e-6][:6]
+        pole_rows = "".join(
+            f"<tr><td>{a.poles[i].real:+.4f} {a.poles[i].imag:+.4f}j</td>"
+            f"<td>{abs(a.poles[i]):.4f}</td><td>{a.damping[i]:.3f}</td>"
+            f"<td>{a.natural_freq[i]:.3g}</td></tr>" for i in dominant)
+        verdict = "stable" if a.stable else "UNSTABLE"
+
+        def num(v, unit):
+            return "–" if v is None else f"{v:.3g} {unit}"
+
+        summary = (
+            f'<div id="ot-analysis" data-stable="{str(a.stable).lower()}" '
+            f'style="font-size:0.85em">Linearized at θ = {config.step.target[2]:.3g} rad, '
+            f"sampled at {config.controller.rate_hz:g} Hz (ZOH): <b>{verdict}</b>, spectral "
+            f"radius {a.spectral_radius:.4f}. Position loop (broken at world-x F): gain "
+            f"margin {num(m['gain_margin_db'], 'dB')}, phase margin "
+            f"{num(m['phase_margin_deg'], '°')} at {num(m['gain_crossover_rad_s'], 'rad/s')}."
+            '<table class="ot-metrics"><thead><tr><th>pole z</th><th>|z|</th><th>ζ</th>'
+            f"<th>ωn [rad/s]</th></tr></thead><tbody>{pole_rows}</tbody></table></div>")
+        kps, kds = out.kp_sweep, out.kd_sweep
+        dirs = out.directions
+        r_max = max(float(np.nanmax(d.overshoot_pct)) for d in dirs.values()) * 1.1 or 1.0
+        polar = polar_image([(d.directions_deg, d.overshoot_pct, MAPPING_COLORS[mp])
+                             for mp, d in dirs.items()], r_max)
+        worst = "; ".join(
+            f"{mp}: worst {d.directions_deg[d.worst_index]:.0f}° "
+            f"({d.overshoot_pct[d.worst_index]:.3g} %), spread {d.spread_pct:.3g} points"
+            for mp, d in dirs.items())
+        with self._atomic():
+            self.summary.content = summary
+            self.map_image.image = img
+            self.map_note.content = (
+                f"{loop} loop: Kp 0–{kp_max:g} to the right, Kd 0–{kd_max:g} upwards; green "
+                "stable (darker = better damped), red unstable; ✚ the current gains. Dots: "
+                f"the nonlinear simulation's verdict (white stable, black unstable), agreeing "
+                f"with the linear map at **{out.agree}/{len(out.samples)}** sampled gains.")
+            _set_sweep(self.kp_plot, kps, "Kp")
+            _set_sweep(self.kd_plot, kds, "Kd")
+            self.sweep_note.content = (
+                f"{loop} step, {config.plant.model if config.plant.model != 'pymunk' else 'exact'}"
+                " model. Red: unstable (values held from the last stable gain).")
+            self.polar.image = polar
+            self.polar_note.content = (
+                "Overshoot along the direction of travel for steps of "
+                f"{step_length(config):.2g} m (0° = +x, 90° = +y; outer ring "
+                f"{r_max:.3g} %). Blue projection, orange decoupled, green compensated. "
+                + worst)
+
+    def _failed(self, request, exc: BaseException) -> None:
+        self.summary.content = (f"<div id='ot-analysis' style='color:#a4161a'>analysis "
+                                f"failed: {html.escape(str(exc))}</div>")
+
+    def close(self) -> None:
+        self.closed = True
+        if self._timer is not None:
+            self._timer.cancel()
+        self.worker.close()
+
+
+def _set_sweep(handle, s, gain: str) -> None:
+    def held(a: np.ndarray) -> np.ndarray:
+        out = a.copy()
+        last = 0.0
+        for i, v in enumerate(out):
+            if np.isfinite(v):
+                last = v
+            else:
+                out[i] = last
+        return out
+
+    unstable = tuple(int(i) for i in np.nonzero(~s.stable)[0])
+    over = held(s.overshoot_pct)
+    handle.series = AnalysisPanel._sweep_series(gain, unstable)
+    handle.data = (s.values, held(s.rise_time), over, over)

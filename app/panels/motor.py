@@ -1,0 +1,44 @@
+"""The Motor folder: alpha, beta, supply, and the catalogue section that derives them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from sim.config import (
+    MotorConfig,
+)
+
+from ._widgets import hook
+
+
+class MotorPanel:
+    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+        with gui.add_folder("Motor", expand_by_default=False):
+            self.alpha = gui.add_number("α [N/V]", 1.4543, min=0.01, max=100.0, step=0.0001)
+            self.beta = gui.add_number("β [kg/s]", 9.094, min=0.01, max=1000.0, step=0.001)
+            self.u_max = gui.add_slider("Supply [V]", min=3.0, max=48.0, step=0.5,
+                                        initial_value=12.0)
+            with gui.add_folder("From a catalogue", expand_by_default=False):
+                self.gear = gui.add_number("Gear ratio G", 14.0, min=1.0, max=1000.0, step=0.1)
+                self.kt = gui.add_number("Torque constant [mN·m/A]", 13.4, min=0.1,
+                                         max=2000.0, step=0.1)
+                self.ra = gui.add_number("Armature resistance [Ω]", 4.3, min=0.01, max=1000.0,
+                                         step=0.01)
+                self.apply = gui.add_button("Use these motor values",
+                                            hint="α = G k/(R_a r), β = G² k²/(R_a r²), "
+                                            "r the wheel radius")
+        self.handles = [self.alpha, self.beta, self.u_max]
+        hook(self.handles, on_change)
+        self.wheel_radius_mm: Callable[[], float] = lambda: 30.0
+
+    def from_catalogue(self) -> MotorConfig:
+        return MotorConfig.from_catalogue(float(self.gear.value), float(self.kt.value) / 1000.0,
+                                          float(self.ra.value), self.wheel_radius_mm(),
+                                          float(self.u_max.value))
+
+    def value(self) -> MotorConfig:
+        return MotorConfig(float(self.alpha.value), float(self.beta.value),
+                           float(self.u_max.value))
+
+    def show(self, m: MotorConfig) -> None:
+        self.alpha.value, self.beta.value, self.u_max.value = m.alpha, m.beta, m.u_max

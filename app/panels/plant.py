@@ -1,0 +1,57 @@
+"""The Plant folder: which model stands in for the robot, and its camera."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from sim.config import (
+    MODELS,
+    PlantConfig,
+)
+
+from ._widgets import hook
+
+
+class PlantPanel:
+    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+        with gui.add_folder("Plant", expand_by_default=False):
+            self.model = gui.add_dropdown("Model", MODELS, initial_value="pymunk",
+                                          hint="pymunk: physics engine; exact: first-"
+                                          "principles ODE; paper: eq. (23) with the isotropic "
+                                          "damping of a symmetric robot")
+            self.substeps = gui.add_slider("pymunk substeps", min=5, max=100, step=1,
+                                           initial_value=20)
+            self.noise = gui.add_slider("Camera noise [mm]", min=0.0, max=10.0, step=0.1,
+                                        initial_value=0.0)
+            self.noise_h = gui.add_slider("Camera heading noise [°]", min=0.0, max=5.0,
+                                          step=0.05, initial_value=0.0)
+            self.latency = gui.add_slider("Camera latency [frames]", min=0, max=5, step=1,
+                                          initial_value=0)
+            self.ripple = gui.add_checkbox("Roller ripple", False,
+                                           hint="each wheel rolls on its hub height, which "
+                                           "dips between rollers")
+            self.seed = gui.add_number("Noise seed", 0, min=0, max=2**31 - 1, step=1)
+        self.handles = [self.model, self.substeps, self.noise, self.noise_h, self.latency,
+                        self.ripple, self.seed]
+        hook(self.handles, on_change)
+        self._walls = (False, 2.0, 1.5)
+
+    def value(self) -> PlantConfig:
+        walls, hx, hy = self._walls
+        return PlantConfig(model=str(self.model.value), substeps=int(round(self.substeps.value)),
+                           camera_noise_pos=float(self.noise.value) / 1000.0,
+                           camera_noise_heading=math.radians(float(self.noise_h.value)),
+                           camera_latency=int(round(self.latency.value)),
+                           roller_ripple=bool(self.ripple.value), seed=int(self.seed.value),
+                           walls=walls, field_half_x=hx, field_half_y=hy)
+
+    def show(self, p: PlantConfig) -> None:
+        self._walls = (p.walls, p.field_half_x, p.field_half_y)
+        self.model.value = p.model
+        self.substeps.value = p.substeps
+        self.noise.value = p.camera_noise_pos * 1000.0
+        self.noise_h.value = math.degrees(p.camera_noise_heading)
+        self.latency.value = p.camera_latency
+        self.ripple.value = p.roller_ripple
+        self.seed.value = p.seed

@@ -1,0 +1,68 @@
+"""The Robot folder: wheel layout, geometry, mass and inertia, rollers."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from sim.config import (
+    MAX_WHEELS,
+    MIN_WHEELS,
+    RobotConfig,
+)
+
+from ._widgets import hook
+
+#: Angles the wheel sliders beyond the third start at; any prefix is a usable layout.
+EXTRA_WHEEL_ANGLES = (0.0, 110.0, -110.0, 180.0, 55.0, -55.0)
+
+
+
+class RobotPanel:
+    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+        with gui.add_folder("Robot"):
+            self.count = gui.add_dropdown("Wheels", tuple(str(n) for n in
+                                                         range(MIN_WHEELS, MAX_WHEELS + 1)),
+                                          initial_value="3")
+            self.angles = [gui.add_slider(f"Wheel {i + 1} angle [°]", min=-180.0, max=180.0,
+                                          step=1.0, initial_value=EXTRA_WHEEL_ANGLES[i],
+                                          visible=i < 3)
+                           for i in range(MAX_WHEELS)]
+            self.L = gui.add_number("Wheel distance L [m]", 0.07, min=0.02, max=0.5, step=0.001)
+            self.mass = gui.add_number("Mass [kg]", 3.0, min=0.1, max=100.0, step=0.01)
+            self.inertia = gui.add_number("Inertia J [kg·m²]", 0.014, min=0.0005, max=10.0,
+                                          step=0.0005)
+            self.radius = gui.add_slider("Wheel radius [mm]", min=10.0, max=100.0, step=0.5,
+                                         initial_value=30.0)
+            self.rollers = gui.add_slider("Rollers per wheel", min=6, max=40, step=1,
+                                          initial_value=22)
+            self.half_gap = gui.add_slider("Half gap c [mm]", min=0.0, max=5.0, step=0.1,
+                                           initial_value=2.0)
+        self.count.on_update(lambda _e: self._show_count())
+        self._body_radius = 0.09
+        self.handles = [self.count, *self.angles, self.L, self.mass, self.inertia, self.radius,
+                        self.rollers, self.half_gap]
+        hook(self.handles, on_change)
+
+    def _show_count(self) -> None:
+        n = int(self.count.value)
+        for i, s in enumerate(self.angles):
+            s.visible = i < n
+
+    def value(self) -> RobotConfig:
+        n = int(self.count.value)
+        return RobotConfig(
+            wheel_angles_deg=tuple(float(s.value) for s in self.angles[:n]),
+            L=float(self.L.value), mass=float(self.mass.value), inertia=float(self.inertia.value),
+            wheel_radius_mm=float(self.radius.value), rollers=int(round(self.rollers.value)),
+            half_gap_mm=float(self.half_gap.value), body_radius=self._body_radius)
+
+    def show(self, r: RobotConfig) -> None:
+        self._body_radius = r.body_radius
+        for s, a in zip(self.angles, r.wheel_angles_deg, strict=False):
+            s.value = float(max(-180.0, min(180.0, (a + 180.0) % 360.0 - 180.0)))
+        self.count.value = str(r.n_wheels)
+        self._show_count()
+        self.L.value, self.mass.value, self.inertia.value = r.L, r.mass, r.inertia
+        self.radius.value = r.wheel_radius_mm
+        self.rollers.value = r.rollers
+        self.half_gap.value = r.half_gap_mm

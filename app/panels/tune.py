@@ -1,0 +1,317 @@
+"""The Tune tab of one session: guided and automatic tuning.
+
+Guided mode walks a person through the paper's steps: Kd locked at 0 while Kp is
+raised to the rise-time target, then Kd raised to damp the overshoot, then repeat;
+each change is reported in the words of Table 1. Automatic mode runs
+:func:`sim.tuning.tune` on its own worker with a progress bar and offers the result
+to accept into the sliders or discard. The panel reaches the rest of the session only
+through :class:`TuneHooks`.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import viser
+
+from sim.config import Config
+from sim.errors import OmnitunerError
+from sim.simulate import SimResult
+from sim.tuning import (
+    AXES_OF,
+    LOOPS,
+    Ghost,
+    Specs,
+    TuneResult,
+    describe_change,
+    ghost_trials,
+    loop_metrics,
+    tune,
+)
+
+from ..worker import LatestWins
+
+
+@dataclass
+class Guide:
+    loops: tuple[str, ...]
+    index: int = 0
+    phase: str = "kp"
+    round: int = 1
+
+    @property
+    def loop(self) -> str:
+        return self.loops[self.index]
+
+
+@dataclass(frozen=True)
+class TuneHooks:
+    """What the Tune tab may do to the rest of the session (wired by the session)."""
+
+    build_config: Callable[[], Config]  # the settings on the page (raises ConfigError)
+    current_result: Callable[[], SimResult | None]  # the result on screen
+    refresh: Callable[[], None]  # redraw the plots (spec lines or ghosts changed)
+    set_gains: Callable[[str, float | None, float | None], None]  # loop, kp, kd
+    apply_gains: Callable[[dict[str, tuple[float, float]]], None]  # loop -> (kp, kd)
+    set_ghosts: Callable[[list[Ghost]], None]
+    lock_kd: Callable[[str, bool], None]  # grey out (or free) a loop's Kd slider
+
+
+class TunePanel:
+    def __init__(self, gui, hooks: TuneHooks, name: str = "tuner") -> None:
+        self.s = hooks
+        self.guide: Guide | None = None
+        self.log: list[str] = []
+        self._last: tuple[float, float, dict] | None = None  # kp, kd, metrics of the loop
+        self.proposal: TuneResult | None = None
+        with gui.add_folder("Specs"):
+            self.rise = gui.add_number("Rise time target [s]", 0.4, min=0.02, max=5.0,
+                                       step=0.01)
+            self.over = gui.add_number("Overshoot ceiling [%]", 10.0, min=0.1, max=100.0,
+                                       step=0.1)
+            self.settle = gui.add_number("Settling target [s] (0: none)", 0.0, min=0.0,
+                                         max=20.0, step=0.05)
+            self.loop = gui.add_dropdown("Loop", ("position", "heading", "both"),
+                                         initial_value="position")
+        with gui.add_folder("Guided (the paper's procedure)"):
+            self.g_buttons = gui.add_button_group("Guide", ("Start", "Next step", "Repeat",
+                                                            "Stop"))
+            self.g_status = gui.add_html(self._status_html("Press Start: Kd is set to 0 and "
+                                                           "locked while you raise Kp."))
+            self.g_log = gui.add_html("")
+        with gui.add_folder("Automatic"):
+            self.a_run = gui.add_button("Run automatic tuning", icon=viser.Icon.PLAYER_PLAY)
+            self.a_progress = gui.add_progress_bar(0.0, animated=False)
+            self.a_status = gui.add_html("")
+            self.a_choice = gui.add_button_group("Result", ("Accept", "Discard"),
+                                                 visible=False)
+            self.a_table = gui.add_html("")
+        self.rise.on_update(lambda _e: self._specs_changed())
+        self.over.on_update(lambda _e: self._specs_changed())
+        self.settle.on_update(lambda _e: self._specs_changed())
+        self.g_buttons.on_click(lambda e: self._guide_action(e.target.value))
+        self.a_run.on_click(lambda _e: self._run_auto())
+        self.a_choice.on_click(lambda e: self._auto_choice(e.target.value))
+        self.worker = LatestWins(self._tune, self._tuned, self._tune_failed, name=name)
+        self.locked: str | None = None  # the loop whose Kd is held at 0
+
+    def kd_changed(self, loop: str, value: float) -> None:
+        """A loop's Kd changed on the page. The slider is disabled while locked, but its
+        number box is not: hold the lock there too."""
+        if self.locked == loop and value != 0.0:
+            self.log.append("Kd stays at 0 during the Kp step (the paper's procedure): press "
+                            "Next step to tune Kd.")
+            self._last = None  # the held Kd is no change to report
+            self.s.set_gains(loop, None, 0.0)
+
+    # -- specs and spec lines ------------------------------------------------------------
+    def specs(self) -> Specs:
+        settle = float(self.settle.value)
+        return Specs(float(self.rise.value), float(self.over.value),
+                     settle if settle > 0 else None)
+
+    def spec_lines(self, config: Config, axis: str) -> tuple[float, float] | None:
+        """(90 % rise level, overshoot ceiling) for an axis of the guided loop."""
+        if self.guide is None or axis not in AXES_OF[self.guide.loop]:
+            return None
+        j = ("x", "y", "theta").index(axis)
+        y0, r = config.step.start[j], config.step.target[j]
+        if axis == "theta":
+            r = y0 + math.atan2(math.sin(r - y0), math.cos(r - y0))
+        if abs(r - y0) < 1e-9:
+            return None
+        try:
+            ceiling = self.specs().overshoot_pct
+        except OmnitunerError:
+            return None
+        return (y0 + 0.9 * (r - y0), r + ceiling / 100.0 * (r - y0))
+
+    def _specs_changed(self) -> None:
+        if self.s.current_result() is not None:
+            self.s.refresh()
+
+    @staticmethod
+    def _status_html(text: str, ok: bool | None = None) -> str:
+        color = {None: "#333", True: "#1e6b34", False: "#8a4b00"}[ok]
+        return (f'<div id="ot-guide-status" style="font-size:0.85em;color:{color}">'
+                f"{html.escape(text)}</div>")
+
+    # -- guided ------------------------------------------------------------------------
+    def _unlock_all(self) -> None:
+        self.locked = None
+        for loop in LOOPS:
+            self.s.lock_kd(loop, False)
+
+    def _guide_action(self, which: str) -> None:
+        g = self.guide
+        if which == "Start":
+            loop = str(self.loop.value)
+            self.guide = Guide(("position", "heading") if loop == "both" else (loop,))
+            self.log = []
+            self._enter_kp()
+        elif g is None:
+            self.g_status.content = self._status_html("Press Start first.")
+            return
+        elif which == "Next step":
+            if g.phase == "kp":
+                g.phase = "kd"
+                self.s.lock_kd(g.loop, False)
+                self.locked = None
+            elif g.index + 1 < len(g.loops):
+                g.index, g.phase, g.round = g.index + 1, "kp", 1
+                self._enter_kp()
+            else:
+                self.g_status.content = self._status_html(
+                    "Done. Press Repeat for another round, or Stop.", True)
+                return
+        elif which == "Repeat":
+            g.phase, g.round = "kp", g.round + 1
+        elif which == "Stop":
+            self.guide = None
+            self._unlock_all()
+            self.g_status.content = self._status_html("Guided mode off.")
+            self.s.refresh()
+            return
+        self._last = None
+        self.s.refresh()
+        current = self.s.current_result()
+        if current is not None:
+            self.on_result(current)
+
+    def _enter_kp(self) -> None:
+        g = self.guide
+        self._unlock_all()
+        if g.round == 1:
+            self.s.set_gains(g.loop, None, 0.0)  # the paper: derivative action removed
+            self.s.lock_kd(g.loop, True)
+            self.locked = g.loop
+
+    def on_result(self, result: SimResult) -> None:
+        """Called with every new result: the guided mode's report and instruction."""
+        g = self.guide
+        if g is None:
+            return
+        gains = getattr(result.config.controller, g.loop)
+        m = loop_metrics(result, g.loop)
+        if self._last is not None:
+            kp0, kd0, m0 = self._last
+            if gains.kp != kp0:
+                self.log.append(describe_change("Kp", kp0, gains.kp, m0, m))
+            elif gains.kd != kd0:
+                self.log.append(describe_change("Kd", kd0, gains.kd, m0, m))
+        self._last = (gains.kp, gains.kd, m)
+        cfg = result.config
+        d = (math.hypot(cfg.step.target[0] - cfg.step.start[0],
+                        cfg.step.target[1] - cfg.step.start[1]) if g.loop == "position" else
+             abs(math.atan2(math.sin(cfg.step.target[2] - cfg.step.start[2]),
+                            math.cos(cfg.step.target[2] - cfg.step.start[2]))))
+        saturating = gains.kp * d > gains.limit
+        self.log = self.log[-8:]
+        self.g_log.content = "".join(
+            f'<div class="ot-guide-line" style="font-size:0.8em">{html.escape(x)}</div>'
+            for x in self.log)
+        try:
+            specs = self.specs()
+        except OmnitunerError as exc:
+            self.g_status.content = self._status_html(str(exc), False)
+            return
+        rise, over = m["rise_time"], m["overshoot_pct"]
+        now = (f"Now: rise {'–' if rise is None else f'{rise:.3g} s'}, overshoot "
+               f"{'–' if over is None else f'{over:.3g} %'}.")
+        head = f"{g.loop.capitalize()} loop, round {g.round} · "
+        if g.phase == "kp":
+            lock = " (Kd locked at 0)" if g.round == 1 else ""
+            met = rise is not None and rise <= specs.rise_time and m["stable"]
+            text = (head + f"Step 1{lock}: raise Kp until the rise time ≤ "
+                    f"{specs.rise_time:g} s. {now} "
+                    + ("Target met: press Next step to damp the overshoot with Kd."
+                       if met else "Raise Kp." if m["stable"] else
+                       "Unstable: lower Kp."))
+        else:
+            met = over is not None and over <= specs.overshoot_pct and m["stable"]
+            rise_ok = rise is not None and rise <= specs.rise_time
+            text = (head + f"Step 2: raise Kd until the overshoot ≤ {specs.overshoot_pct:g} %. "
+                    f"{now} " + (("Both specs met: Next step, or Stop." if rise_ok else
+                                  "Overshoot met, but Kd slowed the rise: press Repeat to "
+                                  "raise Kp again.") if met else "Raise Kd."))
+        if saturating:
+            text += (f" Note: Kp·e = {gains.kp * d:.3g} V saturates the {gains.limit:g} V "
+                     "limiter at the start; Table 1 describes steps that stay linear.")
+        self.g_status.content = self._status_html(text, met)
+
+    # -- automatic ---------------------------------------------------------------------
+    def _run_auto(self) -> None:
+        try:
+            config, specs = self.s.build_config(), self.specs()
+        except OmnitunerError as exc:
+            self.a_status.content = self._status_html(str(exc), False)
+            return
+        self.a_progress.value = 0.0
+        self.a_progress.animated = True
+        self.a_choice.visible = False
+        self.a_status.content = self._status_html("Tuning…")
+        self.worker.submit((config, specs, str(self.loop.value)))
+
+    def _tune(self, request) -> tuple[TuneResult, list[Ghost]]:
+        config, specs, loop = request
+
+        def progress(frac: float, text: str) -> None:
+            self.a_progress.value = round(100.0 * frac, 1)
+
+        result = tune(config, specs, loop, progress)
+        return result, ghost_trials(config, result)
+
+    def _tuned(self, request, out) -> None:
+        result, ghosts = out
+        self.proposal = result
+        self.a_progress.value = 100.0
+        self.a_progress.animated = False
+        lines = [f"{loop}: Kp {kp:.4g}, Kd {kd:.4g} "
+                 f"({'met' if result.loop_met[loop] else 'not met'})"
+                 for loop, (kp, kd) in result.gains.items()]
+        self.a_status.content = self._status_html(
+            f"{'Specs met' if result.met else 'Specs NOT met (best trial shown)'} after "
+            f"{len(result.trials)} trials. " + "; ".join(lines), result.met)
+        self.a_choice.visible = True
+        self.a_table.content = trials_table(result)
+        self.s.set_ghosts(ghosts)
+
+    def _tune_failed(self, request, exc: BaseException) -> None:
+        self.a_progress.animated = False
+        self.a_status.content = self._status_html(f"tuning failed: {exc}", False)
+
+    def _auto_choice(self, which: str) -> None:
+        if which == "Accept" and self.proposal is not None:
+            gains = self.proposal.gains
+            self.s.apply_gains(gains)
+            self.a_status.content = self._status_html("Accepted into the sliders.", True)
+        else:
+            self.a_status.content = self._status_html("Discarded.")
+        self.proposal = None
+        self.a_choice.visible = False
+        self.a_table.content = ""
+        self.s.set_ghosts([])
+
+    def close(self) -> None:
+        self.worker.close()
+
+
+def trials_table(result: TuneResult) -> str:
+    rows = []
+    for i, t in enumerate(result.trials):
+        m = t.metrics
+
+        def f(v, unit=""):
+            return "–" if v is None else f"{v:.3g}{unit}"
+
+        rows.append(f"<tr><td>{i + 1}</td><td>{t.loop}</td><td>{t.round}</td>"
+                    f"<td>{t.phase}</td><td>{t.kp:.4g}</td><td>{t.kd:.4g}</td>"
+                    f"<td>{f(m['rise_time'])}</td><td>{f(m['overshoot_pct'])}</td>"
+                    f"<td>{html.escape(m['status'])}</td></tr>")
+    return ('<div style="max-height:220px;overflow:auto"><table class="ot-metrics" '
+            'id="ot-trials"><thead><tr><th>#</th><th>loop</th><th>round</th><th>step</th>'
+            "<th>Kp</th><th>Kd</th><th>rise [s]</th><th>overshoot [%]</th><th>status</th>"
+            f"</tr></thead><tbody>{''.join(rows)}</tbody></table></div>")
