@@ -13,6 +13,7 @@ import contextlib
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import viser
 
@@ -35,6 +36,9 @@ from .views.scene import RobotScene
 from .views.tables import metrics_table, status_line
 from .worker import LatestWins
 
+if TYPE_CHECKING:  # pragma: no cover
+    from .offload import Offloader
+
 PLOT_ASPECT = 2.6
 
 
@@ -49,7 +53,7 @@ class View:
 
 class TuningSession:
     def __init__(self, client: viser.ClientHandle, library: PresetLibrary | None = None,
-                 preset: str = DEFAULT_PRESET, offload=None) -> None:
+                 preset: str = DEFAULT_PRESET, offload: Offloader | None = None) -> None:
         self.client = client
         self.offload = offload  # app.offload.Offloader for the Analysis tab, or None
         self.library = library or PresetLibrary()
@@ -119,7 +123,7 @@ class TuningSession:
             p = runout_plot(first.config.robot)
             self.runout_plot = gui.add_uplot(p.data, p.series,
                                              title="Run-out against roller count [mm]",
-                                             scales={"x": {"time": False}}, aspect=PLOT_ASPECT)
+                                             scales=SECONDS, aspect=PLOT_ASPECT)
             self.runout_note = gui.add_markdown(self._runout_text(first.config))
         cid = self.client.client_id
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):

@@ -12,8 +12,11 @@ import html
 import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
+from typing import TYPE_CHECKING
 
 import numpy as np
+import viser
+from viser import uplot
 
 from sim.analysis import AnalysisReport, analysis_report, step_length
 from sim.config import Config
@@ -21,6 +24,9 @@ from sim.errors import OmnitunerError
 
 from ..views.images import polar_image, stability_image
 from ..worker import LatestWins
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..offload import Offloader
 
 ANALYSIS_DELAY = 1.0  # [s] settings at rest before the analysis reruns
 MAPPING_COLORS = {"projection": (31, 119, 180), "decoupled": (255, 127, 14),
@@ -30,8 +36,8 @@ MAPPING_COLORS = {"projection": (31, 119, 180), "decoupled": (255, 127, 14),
 class AnalysisPanel:
     """Stability (poles, margins, Kp-Kd map), Table 1 measured, direction sweep."""
 
-    def __init__(self, gui, build_config: Callable[[], Config],
-                 atomic: Callable[[], AbstractContextManager], offload=None,
+    def __init__(self, gui: viser.GuiApi, build_config: Callable[[], Config],
+                 atomic: Callable[[], AbstractContextManager], offload: Offloader | None = None,
                  name: str = "analysis") -> None:
         self._build_config = build_config
         self._atomic = atomic  # one page update for the whole report
@@ -62,24 +68,27 @@ class AnalysisPanel:
         self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
 
     @staticmethod
-    def _scales() -> dict:
-        return {"x": {"time": False}, "s": {"auto": True}, "%": {"auto": True}}
+    def _scales() -> dict[str, uplot.Scale]:
+        return {"x": uplot.Scale(time=False), "s": uplot.Scale(auto=True),
+                "%": uplot.Scale(auto=True)}
 
     @staticmethod
-    def _axes(gain: str) -> tuple:
-        return ({"label": gain}, {"scale": "s", "label": "rise [s]"},
-                {"scale": "%", "side": 1, "label": "overshoot [%]", "grid": {"show": False}})
+    def _axes(gain: str) -> tuple[uplot.Axis, ...]:
+        return (uplot.Axis(label=gain), uplot.Axis(scale="s", label="rise [s]"),
+                uplot.Axis(scale="%", side=1, label="overshoot [%]",
+                           grid=uplot.Axis_Grid(show=False)))
 
     @staticmethod
-    def _sweep_series(gain: str, unstable: tuple[int, ...] = ()) -> tuple:
-        return ({"label": gain},
-                {"label": "rise [s]", "scale": "s", "stroke": "#1f77b4", "width": 2,
-                 "points": {"show": False}},
-                {"label": "overshoot [%]", "scale": "%", "stroke": "#ff7f0e", "width": 2,
-                 "points": {"show": False}},
-                {"label": "unstable", "scale": "%", "stroke": "#d62728", "width": 0,
-                 "points": {"show": True, "size": 7, "fill": "#d62728", "stroke": "#d62728",
-                            "filter": unstable}})
+    def _sweep_series(gain: str, unstable: tuple[int, ...] = ()) -> tuple[uplot.Series, ...]:
+        hidden = uplot.Series_Points(show=False)
+        return (uplot.Series(label=gain),
+                uplot.Series(label="rise [s]", scale="s", stroke="#1f77b4", width=2,
+                             points=hidden),
+                uplot.Series(label="overshoot [%]", scale="%", stroke="#ff7f0e", width=2,
+                             points=hidden),
+                uplot.Series(label="unstable", scale="%", stroke="#d62728", width=0,
+                             points=uplot.Series_Points(show=True, size=7, fill="#d62728",
+                                                        stroke="#d62728", filter=unstable)))
 
     def schedule(self, delay: float = ANALYSIS_DELAY) -> None:
         """Rerun the analysis once the settings have rested ``delay`` seconds."""

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import viser
+
 from sim.config import (
     DERIVATIVES,
     MAPPINGS,
@@ -15,7 +17,7 @@ from ._widgets import hook
 
 
 class ControllerPanel:
-    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
         with gui.add_folder("Controller"):
             self.kp = gui.add_slider("Position Kp [V/m]", min=0.0, max=300.0, step=0.01,
                                      initial_value=60.0)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import viser
+
 from sim.config import (
     MotorConfig,
 )
@@ -12,7 +14,7 @@ from ._widgets import hook
 
 
 class MotorPanel:
-    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
         with gui.add_folder("Motor", expand_by_default=False):
             self.alpha = gui.add_number("α [N/V]", 1.4543, min=0.01, max=100.0, step=0.0001)
             self.beta = gui.add_number("β [kg/s]", 9.094, min=0.01, max=1000.0, step=0.001)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import viser
+
 from sim.config import (
     MODELS,
     PlantConfig,
@@ -14,7 +16,7 @@ from ._widgets import hook
 
 
 class PlantPanel:
-    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
         with gui.add_folder("Plant", expand_by_default=False):
             self.model = gui.add_dropdown("Model", MODELS, initial_value="pymunk",
                                           hint="pymunk: physics engine; exact: first-"

@@ -19,7 +19,7 @@ MAX_UPLOAD_BYTES = 256 * 1024
 class PresetsPanel:
     """Widgets of the Presets folder; the session supplies what they act on."""
 
-    def __init__(self, gui, library: PresetLibrary, current: str,
+    def __init__(self, gui: viser.GuiApi, library: PresetLibrary, current: str,
                  load: Callable[[str, object], None],
                  compare: Callable[[str, object], None],
                  current_config: Callable[[], object],

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import viser
+
 from sim.config import (
     MAX_WHEELS,
     MIN_WHEELS,
@@ -18,7 +20,7 @@ EXTRA_WHEEL_ANGLES = (0.0, 110.0, -110.0, 180.0, 55.0, -55.0)
 
 
 class RobotPanel:
-    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
         with gui.add_folder("Robot"):
             self.count = gui.add_dropdown("Wheels", tuple(str(n) for n in
                                                          range(MIN_WHEELS, MAX_WHEELS + 1)),

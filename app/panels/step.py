@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import viser
+
 from sim.config import (
     StepConfig,
 )
@@ -13,7 +15,7 @@ from ._widgets import hook
 
 
 class StepPanel:
-    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
         with gui.add_folder("Step"):
             self.x = gui.add_slider("Target x [m]", min=-2.0, max=2.0, step=0.01,
                                     initial_value=0.5)

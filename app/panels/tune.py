@@ -61,7 +61,7 @@ class TuneHooks:
 
 
 class TunePanel:
-    def __init__(self, gui, hooks: TuneHooks, name: str = "tuner") -> None:
+    def __init__(self, gui: viser.GuiApi, hooks: TuneHooks, name: str = "tuner") -> None:
         self.s = hooks
         self.guide: Guide | None = None
         self.log: list[str] = []

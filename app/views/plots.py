@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from viser import uplot
 
 from sim.config import RobotConfig
 from sim.metrics import effective_target
@@ -24,14 +25,15 @@ WHEEL_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"
 GHOST = "rgba(120, 120, 120, 0.75)"
 SETPOINT = "#444444"
 SPEC = "rgba(230, 130, 0, 0.9)"
+TRIAL = "rgba(150, 110, 200, 0.45)"
 ROLLER_RANGE = range(6, 41)
-SECONDS = {"x": {"time": False}}
+SECONDS = {"x": uplot.Scale(time=False)}
 
 
 @dataclass(frozen=True)
 class PlotData:
     data: tuple[np.ndarray, ...]
-    series: tuple[dict, ...]
+    series: tuple[uplot.Series, ...]
 
 
 def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
@@ -59,21 +61,20 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
     lo = np.full_like(t, spec[0] if spec else target)
     hi = np.full_like(t, spec[1] if spec else target)
     series = (
-        {"label": "t [s]"},
-        {"label": AXIS_LABEL[axis], "stroke": AXIS_COLOR[axis], "width": 2},
-        {"label": "set point", "stroke": SETPOINT, "width": 1, "dash": (6, 4)},
-        {"label": "reference", "stroke": GHOST, "width": 1.5, "dash": (3, 3),
-         "show": reference is not None},
-        {"label": "spec low", "stroke": SPEC, "width": 1, "dash": (2, 4), "show": bool(spec)},
-        {"label": "spec high", "stroke": SPEC, "width": 1, "dash": (2, 4), "show": bool(spec)},
+        uplot.Series(label="t [s]"),
+        uplot.Series(label=AXIS_LABEL[axis], stroke=AXIS_COLOR[axis], width=2),
+        uplot.Series(label="set point", stroke=SETPOINT, width=1, dash=(6, 4)),
+        uplot.Series(label="reference", stroke=GHOST, width=1.5, dash=(3, 3),
+         show=reference is not None),
+        uplot.Series(label="spec low", stroke=SPEC, width=1, dash=(2, 4), show=bool(spec)),
+        uplot.Series(label="spec high", stroke=SPEC, width=1, dash=(2, 4), show=bool(spec)),
     )
     data = [t, y, np.full_like(t, target), ghost, lo, hi]
     series = list(series)
     for i, g in enumerate(ghosts):
         col = np.where(np.isfinite(g.pose[:, j]), g.pose[:, j], 0.0)
         data.append(np.interp(t, g.t, col))
-        series.append({"label": f"trial {i + 1}", "stroke": "rgba(150, 110, 200, 0.45)",
-                       "width": 1})
+        series.append(uplot.Series(label=f"trial {i + 1}", stroke=TRIAL, width=1))
     return PlotData(tuple(data), tuple(series))
 
 
@@ -82,13 +83,14 @@ def voltage_plot(result: SimResult) -> PlotData:
     t = result.t
     u_max = result.config.motor.u_max
     n = result.u.shape[1]
-    series = [{"label": "t [s]"}]
+    series = [uplot.Series(label="t [s]")]
     data = [t]
     for i in range(n):
-        series.append({"label": f"U{i + 1} [V]", "stroke": WHEEL_COLORS[i % 6], "width": 1.5})
+        series.append(uplot.Series(label=f"U{i + 1} [V]", stroke=WHEEL_COLORS[i % 6],
+                                   width=1.5))
         data.append(result.u[:, i])
-    series += [{"label": "+supply", "stroke": SETPOINT, "width": 1, "dash": (6, 4)},
-               {"label": "-supply", "stroke": SETPOINT, "width": 1, "dash": (6, 4)}]
+    series += [uplot.Series(label="+supply", stroke=SETPOINT, width=1, dash=(6, 4)),
+               uplot.Series(label="-supply", stroke=SETPOINT, width=1, dash=(6, 4))]
     data += [np.full_like(t, u_max), np.full_like(t, -u_max)]
     return PlotData(tuple(data), tuple(series))
 
@@ -111,13 +113,14 @@ def runout_plot(robot: RobotConfig) -> PlotData:
     current = tuple(int(i) for i in np.nonzero(n == robot.rollers)[0])
     paper = tuple(int(i) for i in np.nonzero((n == 12) | (n == 22))[0])
     series = (
-        {"label": "rollers"},
-        {"label": "run-out [mm]", "stroke": "#1f77b4", "width": 2, "points": {"show": False}},
-        {"label": f"current ({robot.rollers})", "stroke": "#d62728", "width": 0,
-         "points": {"show": True, "size": 14, "fill": "#d62728", "stroke": "#d62728",
-                    "filter": current}},
-        {"label": "paper: 12 → 22", "stroke": "#ff7f0e", "width": 0,
-         "points": {"show": True, "size": 9, "fill": "#ffffff", "stroke": "#ff7f0e",
-                    "width": 2, "filter": paper}},
+        uplot.Series(label="rollers"),
+        uplot.Series(label="run-out [mm]", stroke="#1f77b4", width=2,
+                     points=uplot.Series_Points(show=False)),
+        uplot.Series(label=f"current ({robot.rollers})", stroke="#d62728", width=0,
+                     points=uplot.Series_Points(show=True, size=14, fill="#d62728",
+                                                stroke="#d62728", filter=current)),
+        uplot.Series(label="paper: 12 → 22", stroke="#ff7f0e", width=0,
+                     points=uplot.Series_Points(show=True, size=9, fill="#ffffff",
+                                                stroke="#ff7f0e", width=2, filter=paper)),
     )
     return PlotData((n, values, values, values), series)

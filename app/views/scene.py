@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+import viser
 
 from sim.config import RobotConfig
 from sim.kinematics import drive_directions, wheel_positions
@@ -38,7 +39,8 @@ def quat_yaw(wxyz) -> float:
 
 
 class RobotScene:
-    def __init__(self, scene, on_target: Callable[[float, float, float], None]) -> None:
+    def __init__(self, scene: viser.SceneApi,
+                 on_target: Callable[[float, float, float], None]) -> None:
         self.scene = scene
         scene.set_up_direction("+z")
         scene.add_grid("/field", width=4.0, height=4.0, plane="xy", cell_size=0.1,
