@@ -22,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim import load_preset, simulate, with_gains  # noqa: E402
-from tests.browser.conftest import CHROMIUM_FLAGS, Server, chromium_path  # noqa: E402
+from tests.support.browser import Server, chromium, chromium_path  # noqa: E402
 
 WATCH = """
 ([key]) => {
@@ -111,11 +111,7 @@ def main() -> int:
     server = Server()
     out: dict[str, float | int] = {"changes": args.changes, "tabs": args.tabs}
     try:
-        with sync_playwright() as p:
-            launch = {"args": CHROMIUM_FLAGS}
-            if path:
-                launch["executable_path"] = path
-            browser = p.chromium.launch(**launch)
+        with sync_playwright() as p, chromium(p) as browser:
             ctx = browser.new_context(viewport=VIEWPORT)
             page = open_tab(ctx, server.url)
             measure(page, 61.0, expected(61.0))  # warm up

@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tests.browser.conftest import CHROMIUM_FLAGS, Server, chromium_path  # noqa: E402
+from tests.support.browser import Server, chromium  # noqa: E402
 
 
 def main() -> int:
@@ -21,12 +21,7 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     server = Server()
     try:
-        with sync_playwright() as p:
-            path = chromium_path()
-            kw = {"args": CHROMIUM_FLAGS}
-            if path:
-                kw["executable_path"] = path
-            b = p.chromium.launch(**kw)
+        with sync_playwright() as p, chromium(p) as b:
             pg = b.new_page(viewport={"width": 1600, "height": 1000})
             pg.goto(server.url)
             pg.wait_for_selector('[data-metric="x.overshoot_pct"]', timeout=60_000)

@@ -163,7 +163,7 @@ def test_the_image_recipe_replayed_outside_docker():
         # the volume, owned by the unprivileged user
         presets = base / "data" / "presets"
         presets.mkdir(parents=True)
-        from tests.browser.conftest import free_port
+        from tests.support.browser import free_port
 
         port = free_port()
         env["OMNITUNER_PRESETS"] = str(presets)
@@ -194,10 +194,9 @@ def test_the_image_recipe_replayed_outside_docker():
                 status = Path(f"/proc/{proc.pid}/status").read_text()
                 uid = re.search(r"^Uid:\s+(\d+)", status, re.M).group(1)
                 assert int(uid) == pwd.getpwnam("nobody").pw_uid
-            t0 = time.monotonic()
             proc.send_signal(signal.SIGTERM)
-            code = proc.wait(5)
-            assert code == 0 and time.monotonic() - t0 < 5
+            code = proc.wait(5)  # the deadline: TimeoutExpired fails the test
+            assert code == 0
         finally:
             if proc.poll() is None:
                 proc.kill()

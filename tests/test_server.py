@@ -5,13 +5,12 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 
-from tests.browser.conftest import Server
+from tests.support.browser import Lines, Server
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -20,12 +19,10 @@ def test_serve_stops_cleanly_on_a_signal(sig):
     assert s.url.startswith("http://127.0.0.1:")
     with urllib.request.urlopen(s.url, timeout=10) as r:
         assert r.status == 200 and b"<html" in r.read(2000).lower()
-    t0 = time.monotonic()
     s.proc.send_signal(sig)
-    code = s.proc.wait(10)
+    code = s.proc.wait(5)  # the deadline: TimeoutExpired fails the test
     assert code == 0
-    assert time.monotonic() - t0 < 5
-    assert "stopped" in s.proc.stdout.read()
+    assert s.lines.wait_for("stopped", 5) is not None
 
 
 def _listening(port: int) -> set[str]:
@@ -63,18 +60,17 @@ def test_serve_binds_loopback_unless_told():
 def test_serve_reads_host_port_and_presets_from_the_environment(tmp_path):
     import os
 
-    from tests.browser.conftest import free_port
+    from tests.support.browser import free_port
 
     port = free_port()
     env = dict(os.environ, OMNITUNER_PORT=str(port), OMNITUNER_PRESETS=str(tmp_path / "p"))
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        lines = [proc.stdout.readline() for _ in range(2)]
-        while not any("presets folder" in x for x in lines):
-            lines.append(proc.stdout.readline())
-        assert any(f"127.0.0.1:{port}" in x for x in lines)
-        assert any(str(tmp_path / "p") in x for x in lines)
+        lines = Lines(proc.stdout)
+        assert lines.wait_for(f"127\\.0\\.0\\.1:{port}", 60) is not None
+        folder = lines.wait_for("presets folder (.*)$", 10)
+        assert folder is not None and folder.group(1).strip() == str(tmp_path / "p")
     finally:
         proc.terminate()
         proc.wait(10)

@@ -8,68 +8,15 @@ Without a browser the tests are skipped, except under CI (``CI=true``), where th
 from __future__ import annotations
 
 import os
-import re
-import shutil
-import socket
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
-                  "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run", "--disable-quic"]
+from tests.support.browser import Server, chromium, chromium_path
+
+__all__ = ["Server", "wait_ready", "shot"]
+
 ARTIFACTS = Path(__file__).resolve().parent.parent / "_artifacts"
-
-
-def chromium_path() -> str | None:
-    env = os.environ.get("OMNITUNER_CHROMIUM")
-    if env:
-        return None if env == "playwright" else env
-    for candidate in ("/usr/bin/chromium", shutil.which("chromium") or "",
-                      shutil.which("chromium-browser") or ""):
-        if candidate and Path(candidate).exists():
-            return candidate
-    return ""  # none found
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Server:
-    def __init__(self, *args: str) -> None:
-        self.port = free_port()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "serve", "--port", str(self.port), *args],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        deadline = time.monotonic() + 60
-        self.url = None
-        self.output: list[str] = []
-        while time.monotonic() < deadline:
-            line = self.proc.stdout.readline()
-            if not line:
-                break
-            self.output.append(line)
-            m = re.search(r"omnituner dashboard: (http://\S+)", line)
-            if m:
-                self.url = m.group(1)
-                break
-        if self.url is None:
-            self.proc.kill()
-            raise RuntimeError("server did not start:\n" + "".join(self.output))
-
-    def stop(self) -> int:
-        self.proc.terminate()
-        try:
-            return self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            return -9
 
 
 @pytest.fixture(scope="session")
@@ -93,13 +40,8 @@ def browser():
         pytest.skip("no Chromium: apt-get install chromium, or set OMNITUNER_CHROMIUM")
     from playwright.sync_api import sync_playwright
 
-    with sync_playwright() as p:
-        kwargs = {"args": CHROMIUM_FLAGS}
-        if path:
-            kwargs["executable_path"] = path
-        b = p.chromium.launch(**kwargs)
+    with sync_playwright() as p, chromium(p) as b:
         yield b
-        b.close()
 
 
 @pytest.fixture
