@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from tests.helpers import cfg
 
 def test_latest_wins_drops_stale_requests_and_never_runs_two_at_once():
     running, seen, delivered = [], [], []
-    gate = threading.Event()
+    gate, started = threading.Event(), threading.Event()
     lock = threading.Lock()
 
     def compute(req):
@@ -29,6 +28,7 @@ def test_latest_wins_drops_stale_requests_and_never_runs_two_at_once():
             running.append(req)
             assert len(running) == 1  # never two at once
         if req == 0:
+            started.set()
             gate.wait(5)
         seen.append(req)
         with lock:
@@ -37,7 +37,7 @@ def test_latest_wins_drops_stale_requests_and_never_runs_two_at_once():
 
     w = LatestWins(compute, lambda req, out: delivered.append(out), lambda r, e: None)
     w.submit(0)
-    time.sleep(0.05)  # 0 is running and blocked
+    assert started.wait(5)  # 0 is running and blocked
     for req in range(1, 20):
         w.submit(req)  # each replaces the one waiting
     gate.set()

@@ -44,7 +44,8 @@ def test_metrics_agree_with_the_second_order_closed_form(zeta, wn):
     settle = fine[np.nonzero(band)[0][-1] + 1]
     assert m.settling_time == pytest.approx(settle, abs=2e-3)
     assert m.settling_time < -math.log(0.02 * math.sqrt(1 - zeta**2)) / (zeta * wn) + 1e-9
-    assert wd > 0
+    # the closed form itself: the first peak at t_p = pi / w_d
+    assert fine[np.argmax(yf)] == pytest.approx(math.pi / wd, abs=1e-4)
 
 
 def test_a_downward_step_is_normalized():

@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sim import PresetError, load_preset, simulate
+from sim.config import from_dict, to_dict
 from sim.export import export, export_c_header, export_ros_yaml
 from sim.kinematics import b_pinv
 from sim.library import PresetLibrary, check_name
@@ -180,8 +181,8 @@ def test_hostile_presets_give_a_clear_error_never_a_crash(data):
         msg = str(exc)
         assert msg.startswith("hostile.json: ") and len(msg) < 400 and "\n" not in msg
         return
-    # what was accepted is a valid, simulable config
-    assert out["config"].robot.mass > 0
+    # what was accepted is a whole config that survives its own round trip
+    assert from_dict(to_dict(out["config"])) == out["config"]
 
 
 @pytest.mark.parametrize("mutate, match", [

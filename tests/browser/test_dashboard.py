@@ -72,8 +72,13 @@ def test_two_tabs_stay_independent(browser, server):
     old = metric(a, "x.overshoot_pct")
     set_value(a, "Position Kp [V/m]", 150)
     wait_metric_change(a, "x.overshoot_pct", old)
-    a.wait_for_timeout(500)
-    assert metric(b, "x.overshoot_pct") == before_b
+    # b's own change lands after a's: had a's change reached b, b would show Kp 150's
+    # metrics with Kd 6; it must show Kp 60's
+    set_value(b, "Position Kd [V·s/m]", 6)
+    wait_metric_change(b, "x.overshoot_pct", before_b)
+    want = simulate(load_preset("robopersia-2005", ["controller.position.kd=6"])) \
+        .metrics["x"].overshoot_pct
+    assert float(metric(b, "x.overshoot_pct")) == pytest.approx(want, abs=0.05)
     kp_b = b.locator("label", has_text="Position Kp [V/m]")
     assert kp_b.count() == 1
     from .ui import row
@@ -84,10 +89,15 @@ def test_two_tabs_stay_independent(browser, server):
 
 
 def test_mapping_choice_changes_the_coupling(page):
+    before = metric(page, "theta.coupling")
     set_value(page, "Target x [m]", 0)
     set_value(page, "Target θ [°]", 0)
-    page.wait_for_timeout(300)
+    # the y-only step has landed once the x axis reports no step
+    page.wait_for_function(
+        "() => document.querySelector('[data-metric=\"x.status\"]')?.textContent"
+        " === 'no step'", timeout=15_000)
     old = metric(page, "theta.coupling")
+    assert old != before
     choose(page, "Mapping", "compensated")
     new = wait_metric_change(page, "theta.coupling", old)
     assert float(new) < float(old) / 4
