@@ -39,3 +39,8 @@ def clip(b: Backend, x: Any, lo: float, hi: float) -> Any:
 def wrap(b: Backend, angle: Any) -> Any:
     """Angle wrapped to (-pi, pi]."""
     return b.atan2(b.sin(angle), b.cos(angle))
+
+
+def wrap_angle(angle: float) -> float:
+    """One angle [rad] wrapped to (-pi, pi]: the heading error the controller sees."""
+    return wrap(SCALAR, angle)

@@ -20,3 +20,7 @@ class SingularLayoutError(ConfigError):
 
 class PresetError(OmnitunerError):
     """A preset file cannot be read, parsed or validated."""
+
+
+class ExportError(OmnitunerError):
+    """A preset cannot be written in the asked format (bad node name, non-finite value)."""

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .config import Config
+from .errors import ExportError
 from .kinematics import b_pinv, damping_compensation, mapping_matrix
 from .presets import preset_document
 
@@ -55,7 +56,7 @@ def _matrices(config: Config) -> dict[str, np.ndarray]:
 def export_ros_yaml(config: Config, name: str, node: str = DEFAULT_NODE) -> str:
     """A ROS 2 parameter file for ``node``."""
     if not _ROS_NODE.match(node):
-        raise ValueError(f"ROS node name {node!r} must be letters, digits and '_'")
+        raise ExportError(f"ROS node name {node!r} must be letters, digits and '_'")
     c, r, m = config.controller, config.robot, config.motor
     mats = _matrices(config)
 
@@ -167,7 +168,7 @@ def export_c_header(config: Config, name: str, prefix: str = "OT") -> str:
 def _cf(v: float) -> str:
     v = float(v)
     if not math.isfinite(v):
-        raise ValueError("cannot export a non-finite number")
+        raise ExportError("cannot export a non-finite number")
     text = f"{v:.9g}"
     if "e" not in text and "." not in text:
         text += ".0"
@@ -182,7 +183,7 @@ def export(config: Config, name: str, fmt: str, note: str = "",
         return export_ros_yaml(config, name, node)
     if fmt == "c":
         return export_c_header(config, name)
-    raise ValueError(f"format must be one of {', '.join(FORMATS)} (got {fmt!r})")
+    raise ExportError(f"format must be one of {', '.join(FORMATS)} (got {fmt!r})")
 
 
 def filename(name: str, fmt: str) -> str:

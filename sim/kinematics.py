@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .errors import SingularLayoutError
+from .errors import ConfigError, SingularLayoutError
 
 #: A layout whose dimensionless condition number exceeds this is refused.
 MAX_CONDITION = 50.0
@@ -95,7 +95,8 @@ def mapping_matrix(angles_deg, L: float, mapping: str) -> np.ndarray:
         return np.column_stack([d, np.ones(n)])
     if mapping in ("decoupled", "compensated"):
         return b_pinv(angles_deg, L) @ np.diag([n / 2.0, n / 2.0, n * L])
-    raise ValueError(f"unknown mapping {mapping!r}")
+    raise ConfigError(f"controller.mapping must be one of projection, decoupled, "
+                      f"compensated (got {mapping!r})")
 
 
 def damping_compensation(angles_deg, L: float, beta_over_alpha: float) -> np.ndarray:

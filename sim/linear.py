@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._backend import wrap_angle
 from .config import Config
 from .kinematics import damping_compensation, mapping_matrix, p_hat
 
@@ -273,7 +274,7 @@ def linear_step(config: Config) -> tuple[np.ndarray, np.ndarray]:
     n = A.shape[0]
     x = np.zeros(n)
     d0 = np.subtract(config.step.start, config.step.target)
-    d0[2] = math.atan2(math.sin(d0[2]), math.cos(d0[2]))
+    d0[2] = wrap_angle(d0[2])
     x[0:3] = d0
     for i in range((n - 6) // 3):
         x[6 + 3 * i:9 + 3 * i] = d0

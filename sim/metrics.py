@@ -21,6 +21,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ._backend import wrap_angle
+
 AXES = ("x", "y", "theta")
 #: A state farther than this from the target [m or rad] counts as diverged.
 DIVERGED = 100.0
@@ -77,7 +79,7 @@ def _diverging(e: np.ndarray, tol: float) -> bool:
 def effective_target(axis: str, y0: float, r: float) -> float:
     """The set point the controller converges to: the wrapped heading goes the short way."""
     if axis == "theta":
-        return y0 + math.atan2(math.sin(r - y0), math.cos(r - y0))
+        return y0 + wrap_angle(r - y0)
     return r
 
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ._backend import wrap_angle
 from .config import Config, with_gains
 from .errors import ConfigError
 from .metrics import batch_axis_metrics
@@ -113,10 +114,18 @@ def loop_config(config: Config, loop: str) -> Config:
             tx, ty = sx + 0.5, sy
         target = (tx, ty, st)
     else:
-        if abs(math.atan2(math.sin(tt - st), math.cos(tt - st))) < 1e-6:
+        if abs(wrap_angle(tt - st)) < 1e-6:
             tt = st + 1.0
         target = (sx, sy, tt)
     return replace(config, step=replace(config.step, target=target))
+
+
+def step_size(config: Config, loop: str) -> float:
+    """How far ``loop``'s step goes: the translation [m] or the wrapped turn [rad]."""
+    s, t = config.step.start, config.step.target
+    if loop == "position":
+        return math.hypot(t[0] - s[0], t[1] - s[1])
+    return abs(wrap_angle(t[2] - s[2]))
 
 
 def _axes(config: Config, loop: str) -> list[int]:

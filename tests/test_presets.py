@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from sim import PresetError, load_preset, simulate
 from sim.config import from_dict, to_dict
+from sim.errors import ExportError
 from sim.export import export, export_c_header, export_ros_yaml
 from sim.kinematics import b_pinv
 from sim.library import PresetLibrary, check_name
@@ -137,7 +138,7 @@ def test_the_ros2_yaml_loads_and_holds_the_gains():
     assert all(isinstance(v, float) for v in p["b_pinv"]) and len(p["b_pinv"]) == 9
     np.testing.assert_allclose(np.reshape(p["b_pinv"], (3, 3)),
                                b_pinv((0, 120, -120), 0.07), rtol=1e-7, atol=1e-9)
-    with pytest.raises(ValueError, match="node name"):
+    with pytest.raises(ExportError, match="node name"):
         export_ros_yaml(config, "x", node="bad node")
 
 

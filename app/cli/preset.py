@@ -69,11 +69,8 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
 
     doc = common.library(args).read(args.name)
     name = doc.get("name") or args.name
-    try:
-        text = export(doc["config"], name, args.format, doc.get("note", ""),
-                      doc.get("metrics"), node=args.node)
-    except ValueError as exc:
-        raise OmnitunerError(str(exc)) from None
+    text = export(doc["config"], name, args.format, doc.get("note", ""),
+                  doc.get("metrics"), node=args.node)
     if args.output in (None, "-"):
         sys.stdout.write(text)
         return 0

@@ -90,7 +90,7 @@ class PresetsPanel:
         try:
             config = self._config()
             text = export(config, name, fmt, str(self.note.value), self._metrics())
-        except (OmnitunerError, ValueError) as exc:
+        except OmnitunerError as exc:
             self.say(f"cannot export: {exc}", error=True)
             return
         self._send(filename(name, fmt), text.encode("utf-8"))  # saved at once

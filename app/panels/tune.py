@@ -11,7 +11,6 @@ through :class:`TuneHooks`.
 from __future__ import annotations
 
 import html
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -19,6 +18,7 @@ import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
+from sim.metrics import effective_target
 from sim.simulate import SimResult
 from sim.tuning import (
     AXES_OF,
@@ -29,6 +29,7 @@ from sim.tuning import (
     describe_change,
     ghost_trials,
     loop_metrics,
+    step_size,
     tune,
 )
 
@@ -118,9 +119,8 @@ class TunePanel:
         if self.guide is None or axis not in AXES_OF[self.guide.loop]:
             return None
         j = ("x", "y", "theta").index(axis)
-        y0, r = config.step.start[j], config.step.target[j]
-        if axis == "theta":
-            r = y0 + math.atan2(math.sin(r - y0), math.cos(r - y0))
+        y0 = config.step.start[j]
+        r = effective_target(axis, y0, config.step.target[j])
         if abs(r - y0) < 1e-9:
             return None
         try:
@@ -203,11 +203,7 @@ class TunePanel:
             elif gains.kd != kd0:
                 self.log.append(describe_change("Kd", kd0, gains.kd, m0, m))
         self._last = (gains.kp, gains.kd, m)
-        cfg = result.config
-        d = (math.hypot(cfg.step.target[0] - cfg.step.start[0],
-                        cfg.step.target[1] - cfg.step.start[1]) if g.loop == "position" else
-             abs(math.atan2(math.sin(cfg.step.target[2] - cfg.step.start[2]),
-                            math.cos(cfg.step.target[2] - cfg.step.start[2]))))
+        d = step_size(result.config, g.loop)
         saturating = gains.kp * d > gains.limit
         self.log = self.log[-8:]
         self.g_log.content = "".join(
