@@ -18,7 +18,7 @@ from .config import (
     to_dict,
     with_gains,
 )
-from .errors import ConfigError, OmnitunerError, PresetError, SingularLayoutError
+from .errors import ConfigError, LogError, OmnitunerError, PresetError, SingularLayoutError
 from .metrics import AxisMetrics
 from .presets import builtin_names, load_preset, read_preset
 from .simulate import BatchResult, SimResult, simulate, simulate_batch
@@ -28,6 +28,7 @@ __all__ = [
     "BatchResult",
     "Config",
     "ConfigError",
+    "LogError",
     "ControllerConfig",
     "MotorConfig",
     "OmnitunerError",

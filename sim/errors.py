@@ -20,3 +20,7 @@ class SingularLayoutError(ConfigError):
 
 class PresetError(OmnitunerError):
     """A preset file cannot be read, parsed or validated."""
+
+
+class LogError(OmnitunerError):
+    """A robot log cannot be used: missing column, bad value, wrong rate, unknown topic."""

@@ -21,6 +21,7 @@ become ``α R/h_i`` and ``β (R/h_i)²`` (α, β are quoted for the nominal R).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -72,25 +73,75 @@ def rk4_steps(config: Config) -> int:
     return max(1, steps)
 
 
+#: The physical constants a batch may vary member by member (see :class:`ModelPlant`).
+PARAM_KEYS = ("motor.alpha", "motor.beta", "robot.mass", "robot.inertia")
+
+
+def member_config(config: Config, params: dict[str, Any], i: int) -> Config:
+    """``config`` with member ``i`` of the batch ``params`` (keys of :data:`PARAM_KEYS`)."""
+    motor, robot = config.motor, config.robot
+    values = {k: float(np.asarray(v).reshape(-1)[i]) for k, v in params.items()}
+    if "motor.alpha" in values or "motor.beta" in values:
+        motor = replace(motor, alpha=values.get("motor.alpha", motor.alpha),
+                        beta=values.get("motor.beta", motor.beta))
+    if "robot.mass" in values or "robot.inertia" in values:
+        robot = replace(robot, mass=values.get("robot.mass", robot.mass),
+                        inertia=values.get("robot.inertia", robot.inertia))
+    return replace(config, motor=motor, robot=robot)
+
+
+def _batch_matrices(config: Config, model: str, params: dict[str, Any]):
+    """A (3x3) and G (3xN) with entries that are arrays over the batch ``params``.
+
+    A = -β M⁻¹ K (K = P̂(0)^T P̂(0), or (3/2) diag(1, 1, 2L²) for ``paper``) and
+    G = α M⁻¹ P̂(0)^T: the same matrices as :func:`damping_matrix` and
+    :func:`input_matrix`, with α, β, m and J per member.
+    """
+    r, m = config.robot, config.motor
+    d = drive_directions(r.wheel_angles_deg)
+    p0 = np.column_stack([d, np.full(len(d), r.L)])
+    K = 1.5 * np.diag([1.0, 1.0, 2.0 * r.L**2]) if model == "paper" else p0.T @ p0
+
+    def get(key: str, default: float) -> Any:
+        return np.asarray(params[key], dtype=float) if key in params else default
+
+    alpha, beta = get("motor.alpha", m.alpha), get("motor.beta", m.beta)
+    minv = (1.0 / get("robot.mass", r.mass),) * 2 + (1.0 / get("robot.inertia", r.inertia),)
+    A = [[-beta * minv[i] * float(K[i, j]) for j in range(3)] for i in range(3)]
+    G = [[alpha * minv[i] * float(p0[j, i]) for j in range(len(d))] for i in range(3)]
+    return A, G, alpha, beta, (minv[0], minv[2])
+
+
 class ModelPlant:
-    """The ``exact`` or ``paper`` model, integrated with RK4, on floats or arrays."""
+    """The ``exact`` or ``paper`` model, integrated with RK4, on floats or arrays.
+
+    ``params`` (vector backend only) maps keys of :data:`PARAM_KEYS` to arrays of
+    shape (B,): each member of the batch then has its own α, β, m or J. All members
+    share one RK4 step count, the largest any of them needs.
+    """
 
     def __init__(self, config: Config, backend: Backend = SCALAR, start: Any = None,
-                 model: str | None = None) -> None:
+                 model: str | None = None, params: dict[str, Any] | None = None) -> None:
         self.b = backend
         self.model = model or ("exact" if config.plant.model == "pymunk" else config.plant.model)
         r = config.robot
-        self.A = [[float(v) for v in row] for row in damping_matrix(config, self.model)]
-        self.G = [[float(v) for v in row] for row in input_matrix(config)]
         self.n = r.n_wheels
         self.dx = [float(v) for v in drive_directions(r.wheel_angles_deg)[:, 0]]
         self.dy = [float(v) for v in drive_directions(r.wheel_angles_deg)[:, 1]]
         self.L = r.L
-        self.minv = (1.0 / r.mass, 1.0 / r.inertia)
-        self.alpha, self.beta = config.motor.alpha, config.motor.beta
+        if params:
+            self.A, self.G, self.alpha, self.beta, self.minv = _batch_matrices(
+                config, self.model, params)
+            size = len(np.atleast_1d(next(iter(params.values()))))
+            self.steps = max(rk4_steps(member_config(config, params, i)) for i in range(size))
+        else:
+            self.A = [[float(v) for v in row] for row in damping_matrix(config, self.model)]
+            self.G = [[float(v) for v in row] for row in input_matrix(config)]
+            self.minv = (1.0 / r.mass, 1.0 / r.inertia)
+            self.alpha, self.beta = config.motor.alpha, config.motor.beta
+            self.steps = rk4_steps(config)
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
-        self.steps = rk4_steps(config)
         self.h = config.controller.period / self.steps
         x0, y0, t0 = config.step.start if start is None else start
         zero = 0.0 * x0

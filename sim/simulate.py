@@ -21,7 +21,7 @@ from .config import Config
 from .controller import PDController
 from .errors import ConfigError
 from .metrics import AXES, AxisMetrics, batch_axis_metrics, pose_metrics
-from .plants import ModelPlant, make_plant
+from .plants import PARAM_KEYS, ModelPlant, make_plant
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -156,21 +156,39 @@ class BatchResult:
         return self.pose.shape[0]
 
 
+def _batch_params(params: dict[str, Any] | None) -> dict[str, np.ndarray]:
+    """Per-member physical constants, checked: keys of :data:`PARAM_KEYS`, values > 0."""
+    out = {}
+    for key, v in (params or {}).items():
+        if key not in PARAM_KEYS:
+            raise ConfigError(f"unknown batch parameter {key!r}; use one of "
+                              f"{', '.join(PARAM_KEYS)}")
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+        if a.ndim != 1 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+            raise ConfigError(f"batch {key} must hold finite numbers > 0")
+        out[key] = a
+    return out
+
+
 def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
                    targets: np.ndarray | None = None,
-                   backend: Backend = VECTOR) -> BatchResult:
+                   backend: Backend = VECTOR,
+                   params: dict[str, Any] | None = None) -> BatchResult:
     """Many step responses of ``config`` at once on the ``exact`` model.
 
     ``gains`` maps keys of :data:`BATCH_KEYS` (e.g. ``"position.kp"``) to arrays of
-    shape (B,); ``targets`` is an optional (B, 3) array of set points. Keys left out
-    keep the config's value. ``paper`` is honoured; ``pymunk`` runs as ``exact``
-    (pymunk has no batch), which the result's ``model`` says.
+    shape (B,); ``targets`` is an optional (B, 3) array of set points; ``params`` maps
+    keys of :data:`sim.plants.PARAM_KEYS` (``"motor.alpha"``, ...) to arrays of shape
+    (B,), the plant's constants per member. Keys left out keep the config's value.
+    ``paper`` is honoured; ``pymunk`` runs as ``exact`` (pymunk has no batch), which
+    the result's ``model`` says.
     """
     gains = dict(gains or {})
     for key in gains:
         if key not in BATCH_KEYS:
             raise ConfigError(f"unknown batch key {key!r}; use one of {', '.join(BATCH_KEYS)}")
-    sizes = {len(np.atleast_1d(v)) for v in gains.values()}
+    phys = _batch_params(params)
+    sizes = {len(np.atleast_1d(v)) for v in gains.values()} | {len(v) for v in phys.values()}
     if targets is not None:
         targets = np.asarray(targets, dtype=float)
         if targets.ndim != 2 or targets.shape[1] != 3:
@@ -191,7 +209,8 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     start = tuple(np.full(B, v) for v in config.step.start)
     n = config.samples + 1
     t = np.arange(n) * config.controller.period
-    plant = ModelPlant(config, backend, start=start, model=model)
+    phys = {k: np.broadcast_to(v, (B,)) for k, v in phys.items()}
+    plant = ModelPlant(config, backend, start=start, model=model, params=phys or None)
     controller = PDController(config, backend, gains=arrays, target=tgt)
     poses, _, _, us = _run(plant, controller, Camera(config, n), n)
     pose = np.stack([np.stack(p, axis=-1) for p in poses], axis=1)  # (B, n, 3)
@@ -206,3 +225,51 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     stable = np.all([metrics[a]["status"] != "unstable" for a in AXES], axis=0)
     return BatchResult(t=_frozen(t), pose=_frozen(pose), u=_frozen(u), metrics=metrics,
                        stable=stable, model=model)
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """B open-loop replays of one voltage sequence. t: (K+1,) [s]; pose: (B, K+1, 3)
+    true (x [m], y [m], θ [rad]) at each control sample; model: the model that ran."""
+
+    t: np.ndarray
+    pose: np.ndarray
+    model: str
+
+    def __len__(self) -> int:
+        return self.pose.shape[0]
+
+
+def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | None = None,
+                 backend: Backend = VECTOR) -> ReplayResult:
+    """Drive the ``exact`` (or ``paper``) model with a logged voltage sequence.
+
+    ``voltages`` has shape (K+1, N): row k is held over period k (zero-order hold;
+    the last row is never applied, as in :func:`simulate`). The run starts at
+    ``config.step.start`` at rest. ``params`` as in :func:`simulate_batch`: one run per
+    member, all in one pass. No camera: the result is the true pose.
+    """
+    u = np.asarray(voltages, dtype=float)
+    n_wheels = config.robot.n_wheels
+    if u.ndim != 2 or u.shape[1] != n_wheels or len(u) < 1:
+        raise ConfigError(f"replay voltages must have shape (K+1, {n_wheels})")
+    if not np.all(np.isfinite(u)):
+        raise ConfigError("replay voltages must be finite")
+    phys = _batch_params(params)
+    sizes = {len(v) for v in phys.values()}
+    if len(sizes) > 1:
+        raise ConfigError(f"batch arrays differ in length: {sorted(sizes)}")
+    B = sizes.pop() if sizes else 1
+    phys = {k: np.broadcast_to(v, (B,)) for k, v in phys.items()}
+    model = "paper" if config.plant.model == "paper" else "exact"
+    start = tuple(np.full(B, v) for v in config.step.start)
+    plant = ModelPlant(config, backend, start=start, model=model, params=phys or None)
+    rows = u.tolist()
+    poses = []
+    for k, row in enumerate(rows):
+        poses.append(plant.pose())
+        if k < len(rows) - 1:
+            plant.advance(row)
+    pose = np.stack([np.stack(np.broadcast_arrays(*p), axis=-1) for p in poses], axis=1)
+    t = np.arange(len(rows)) * config.controller.period
+    return ReplayResult(t=_frozen(t), pose=_frozen(pose), model=model)

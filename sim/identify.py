@@ -1,0 +1,632 @@
+"""Fit the plant's unknowns to a log of the real robot (system identification).
+
+Model of the log. The camera reported ``z_k = q_{k-ℓ} + e_k`` at each control
+sample: the true pose ``q`` of ℓ frames before (``plant.camera_latency``) plus noise
+``e_k``, Gaussian with std σ_p on x and y and σ_θ on θ. The plant is the ``exact``
+model (or ``paper`` if the config says so), ``diag(m, m, J) q̈ = P̂ᵀ (α U - β P̂ q̇)``,
+driven by the voltages U held over each period.
+
+Known input. With voltage columns the log gives U. Without them the controller
+computed U from the logged poses alone, ``U_k = PD(z_0 … z_k)`` with known gains: so
+U is recomputed here from the log (:func:`controller_voltages`) and the fit is an
+output-error fit with known input either way. The residuals are then the camera's
+noise alone (white), and the noise that the real loop fed back through the
+controller needs no model.
+
+Fit. Nonlinear least squares (``scipy.optimize.least_squares``) of the simulated
+camera signal against the logged one, weighted by 1/σ per axis, over the logarithms
+of the fitted constants (all positive). Each evaluation is ONE batch simulation
+(:func:`sim.simulate.replay_batch`) of the parameter set and its 2p central
+perturbations, which gives the residual and the Jacobian together. The latency is a
+whole number of frames: as U does not depend on it, the simulated signal of every
+latency is a shift of one simulation, so all latencies are scanned for free; the
+fit alternates between the constants and the best latency, then checks the
+neighbouring latencies with a full refit (a profile). The noise σ_p, σ_θ is
+estimated from the residuals and the fit is redone with those weights.
+
+Uncertainty. Covariance ``(JᵀJ)⁻¹`` of the weighted problem at the optimum; std by
+the delta method, 95 % interval ``exp(φ ± t σ_φ)`` (Student t, N - p degrees of
+freedom). For the latency: relative likelihood ``exp(-ΔS/2)`` over the candidates.
+
+Identifiability. Dividing the equation of motion by α,
+``(m/α) ẍ = P̂ᵀ U - (β/α) P̂ᵀ P̂ q̇`` (and J/α for θ): a log of poses and voltages
+determines only the ratios m/α, J/α and β/α. Asked for α, m and J together, this
+module fits those ratios, reports them as ``combinations``, leaves the individual
+values empty and says so (``identifiable = False``). A direction in which the
+weighted Jacobian is nearly flat (too little excitation) is reported too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.stats import t as student_t
+
+from ._backend import SCALAR, VECTOR, wrap
+from .config import Config
+from .controller import PDController
+from .errors import ConfigError, LogError, OmnitunerError
+from .limits import LIMITS
+from .plants import PARAM_KEYS
+from .robotlog import RobotLog
+from .simulate import replay_batch
+
+LATENCY = "plant.camera_latency"
+#: Keys ``--fit`` accepts: the plant's constants and the camera latency.
+FIT_KEYS = PARAM_KEYS + (LATENCY,)
+DEFAULT_FIT = ("motor.alpha", "motor.beta", LATENCY)
+#: Fitted together these are not identifiable from poses (only ratios to α are).
+SCALE_KEYS = ("motor.alpha", "robot.mass", "robot.inertia")
+#: The ratios a log determines, in the order of the fit's ratio parameters.
+RATIOS = (("robot.mass", "robot.mass/motor.alpha"),
+          ("robot.inertia", "robot.inertia/motor.alpha"),
+          ("motor.beta", "motor.beta/motor.alpha"))
+UNITS = {"motor.alpha": "N/V", "motor.beta": "kg/s", "robot.mass": "kg",
+         "robot.inertia": "kg m^2", LATENCY: "frames",
+         "robot.mass/motor.alpha": "kg V/N", "robot.inertia/motor.alpha": "kg m^2 V/N",
+         "motor.beta/motor.alpha": "V s/m"}
+
+FD_STEP = 1e-5  # [-] central-difference step in log(parameter)
+CONFIDENCE = 0.95
+MIN_SAMPLES = 10  # [-] fewest log rows a fit accepts
+MAX_ROUNDS = 6  # [-] alternations between the constants and the latency
+MAX_NFEV = 60  # [-] evaluations per least-squares run
+#: Batch simulations a typical fit takes (for the progress fraction) [-].
+EXPECTED_SIMULATIONS = 25
+#: Largest start-pose correction searched: position [m], heading [rad].
+START_BOUND = (0.05, 0.2)
+#: Starting weights when the config has no camera noise: 1 mm and 0.01 rad.
+NOISE_GUESS = (1e-3, 1e-2)
+NOISE_FLOOR = 1e-9  # [m], [rad]: a noise-free log still gets finite weights
+#: A fitted value whose relative std exceeds this gets a warning [-].
+POOR_REL_STD = 0.10
+#: A direction in log-parameter space this uncertain (std, a factor e) is not identified.
+FLAT_LOG_STD = 1.0
+AXES = ("x", "y", "theta")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A fitted value with its standard deviation and 95 % interval (None: not determined)."""
+
+    value: float | None
+    std: float | None
+    ci95: tuple[float, float] | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"value": self.value, "std": self.std,
+                "ci95": list(self.ci95) if self.ci95 is not None else None}
+
+
+@dataclass(frozen=True)
+class IdentifyResult:
+    """The outcome of :func:`identify`. Arrays are (K+1, 3) or (K+1, N), read-only.
+
+    fitted: key -> estimate (value None where the log cannot determine it);
+    initial: key -> the config's value the fit started from; combinations: the ratios
+    reported when α, m and J are asked for together; rms / nrmse: per axis of the
+    simulated camera signal against the log after the fit (``*_initial``: before);
+    noise: estimated camera noise (σ_p [m], σ_θ [rad]); start: the fitted start pose
+    (the first row less its noise); config: the config with the
+    fitted values; predicted / predicted_initial: the simulated camera signal;
+    voltages: the voltages replayed (logged, or recomputed from the controller).
+    """
+
+    fitted: dict[str, Estimate]
+    initial: dict[str, float]
+    identifiable: bool
+    warnings: tuple[str, ...]
+    rms: dict[str, float]
+    nrmse: dict[str, float | None]
+    rms_initial: dict[str, float]
+    nrmse_initial: dict[str, float | None]
+    samples: int
+    noise: tuple[float, float]
+    start: tuple[float, float, float]
+    combinations: dict[str, Estimate]
+    config: Config
+    predicted: np.ndarray
+    predicted_initial: np.ndarray
+    voltages: np.ndarray
+    open_loop: bool
+    model: str
+    simulations: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of ``omnituner identify --json``."""
+        return {
+            "fitted": {k: e.to_dict() for k, e in self.fitted.items()},
+            "initial": dict(self.initial),
+            "identifiable": self.identifiable,
+            "warnings": list(self.warnings),
+            "fit": {"rms": dict(self.rms), "nrmse": dict(self.nrmse),
+                    "rms_initial": dict(self.rms_initial),
+                    "nrmse_initial": dict(self.nrmse_initial),
+                    "noise": {"position": self.noise[0], "heading": self.noise[1]},
+                    "start": list(self.start),
+                    "model": self.model, "open_loop": self.open_loop,
+                    "simulations": self.simulations},
+            "combinations": {k: e.to_dict() for k, e in self.combinations.items()},
+            "samples": self.samples,
+        }
+
+    def fitted_values(self) -> dict[str, float]:
+        """The values the log determined, key -> value (latency as an int)."""
+        return {k: e.value for k, e in self.fitted.items() if e.value is not None}
+
+
+# --- preparing a log --------------------------------------------------------------------
+
+
+def parse_fit(keys: str | Iterable[str]) -> tuple[str, ...]:
+    """``motor.alpha,motor.beta`` -> the keys, checked, in :data:`FIT_KEYS` order."""
+    items = [k.strip() for k in (keys.split(",") if isinstance(keys, str) else keys)]
+    items = [k for k in items if k]
+    if not items:
+        raise ConfigError(f"--fit needs at least one of {', '.join(FIT_KEYS)}")
+    for k in items:
+        if k not in FIT_KEYS:
+            raise ConfigError(f"cannot fit {k!r}; --fit takes {', '.join(FIT_KEYS)}")
+    return tuple(k for k in FIT_KEYS if k in items)
+
+
+def log_config(config: Config, log: RobotLog) -> Config:
+    """``config`` laid over the log: start at its first row, its duration, no noise."""
+    if log.samples < MIN_SAMPLES:
+        raise LogError(f"{log.source}: {log.samples} rows; a fit needs at least {MIN_SAMPLES}")
+    if log.voltages is not None and log.voltages.shape[1] != config.robot.n_wheels:
+        raise LogError(f"{log.source}: {log.voltages.shape[1]} voltage columns but the robot "
+                       f"has {config.robot.n_wheels} wheels")
+    T = config.controller.period
+    duration = (log.samples - 1) * T
+    step = LIMITS["step.duration"]
+    if duration > step.hi:
+        raise LogError(f"{log.source}: {duration:g} s long; a fit takes at most {step.hi:g} s "
+                       "(cut the log)")
+    x0, y0, th0 = (float(v) for v in log.pose[0])
+    target = config.step.target if log.target is None else tuple(float(v) for v in
+                                                                 log.target[-1])
+    try:
+        return replace(config,
+                       step=replace(config.step, start=(x0, y0, math.remainder(th0, 2 * math.pi)),
+                                    target=target, duration=duration),
+                       plant=replace(config.plant, camera_noise_pos=0.0,
+                                     camera_noise_heading=0.0))
+    except ConfigError as exc:
+        raise LogError(f"{log.source}: {exc}") from None
+
+
+def controller_voltages(log: RobotLog, config: Config) -> np.ndarray:
+    """The voltages the controller of ``config`` sent, recomputed from the logged poses.
+
+    The controller sees only the camera (eqs. 28-32), so with known gains its output
+    at sample k follows from rows 0 … k of the log: shape (K+1, N) [V].
+    """
+    ctrl = PDController(config, SCALAR)
+    rows = log.pose.tolist()
+    targets = log.target.tolist() if log.target is not None else None
+    out = []
+    for k, z in enumerate(rows):
+        if targets is not None:
+            ctrl.target = tuple(targets[k])
+        out.append(ctrl.step(tuple(z)))
+    return np.array(out, dtype=float)
+
+
+# --- the fit ----------------------------------------------------------------------------
+
+
+class _Problem:
+    """Residuals and Jacobian of one log, one batch simulation per parameter vector.
+
+    The parameter vector is ``x = (φ, δx, δy, δθ)``: φ the logarithms of the fitted
+    constants, δ a correction of the start pose. The first row is the start pose
+    but carries the camera's noise; as the plant is the same wherever it starts (its
+    equations hold in the body frame), starting δ away only moves the whole replay
+    rigidly: ``q' = R(δθ)(q - p₀) + p₀ + δ_xy``, ``θ' = θ + δθ``. So δ needs no
+    simulation and its Jacobian is exact.
+    """
+
+    def __init__(self, config: Config, log: RobotLog, u: np.ndarray,
+                 to_params: Callable[[np.ndarray], dict[str, np.ndarray]],
+                 progress: Callable[[float, str], None] | None) -> None:
+        self.config, self.u = config, u
+        self.to_params = to_params
+        self.z = np.asarray(log.pose, dtype=float)
+        self.p0 = self.z[0, :2].copy()
+        self.n = len(self.z)
+        self.sigma = np.array(NOISE_GUESS)
+        self._cache: tuple[bytes, np.ndarray] | None = None
+        self.simulations = 0
+        self.progress = progress
+        self._frames: dict[int, np.ndarray] = {}
+        self.fitted_at: tuple[bytes, int] | None = None  # (x, latency) of the last fit
+
+    def frames(self, latency: int) -> np.ndarray:
+        """Index of the true sample each camera frame shows, max(0, k - latency)."""
+        if latency not in self._frames:
+            self._frames[latency] = np.maximum(0, np.arange(self.n) - latency)
+        return self._frames[latency]
+
+    def poses(self, phi: np.ndarray) -> np.ndarray:
+        """(1 + 2p, K+1, 3) true poses at φ and its central perturbations (cached)."""
+        phi = np.asarray(phi, dtype=float)
+        key = phi.tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        members = [phi]
+        for j in range(len(phi)):
+            for sign in (1.0, -1.0):
+                q = phi.copy()
+                q[j] += sign * FD_STEP
+                members.append(q)
+        if len(phi):
+            pose = replay_batch(self.config, self.u, self.to_params(np.array(members))).pose
+        else:
+            pose = replay_batch(self.config, self.u).pose
+        self.simulations += 1
+        if self.progress is not None:
+            self.progress(min(0.95, self.simulations / EXPECTED_SIMULATIONS),
+                          f"{self.simulations} batch simulations")
+        self._cache = (key, pose)
+        return pose
+
+    def moved(self, pose: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """``pose`` (..., K+1, 3) started δ away: the rigid motion of the docstring."""
+        c, s = math.cos(delta[2]), math.sin(delta[2])
+        dx, dy = pose[..., 0] - self.p0[0], pose[..., 1] - self.p0[1]
+        out = np.empty_like(pose)
+        out[..., 0] = c * dx - s * dy + self.p0[0] + delta[0]
+        out[..., 1] = s * dx + c * dy + self.p0[1] + delta[1]
+        out[..., 2] = pose[..., 2] + delta[2]
+        return out
+
+    def raw(self, pose: np.ndarray, latency: int) -> np.ndarray:
+        """(..., K+1, 3) simulated camera minus logged, heading wrapped."""
+        d = pose[..., self.frames(latency), :] - self.z
+        d[..., 2] = wrap(VECTOR, d[..., 2])
+        return d
+
+    def weighted(self, d: np.ndarray) -> np.ndarray:
+        s = np.array([self.sigma[0], self.sigma[0], self.sigma[1]])
+        return (d / s).reshape(*d.shape[:-2], -1)
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(x[:-3], dtype=float), np.asarray(x[-3:], dtype=float)
+
+    def camera(self, x: np.ndarray, latency: int) -> np.ndarray:
+        """Simulated camera signal (K+1, 3) at x."""
+        phi, delta = self.split(x)
+        return self.moved(self.poses(phi)[0], delta)[self.frames(latency)]
+
+    def residual(self, x: np.ndarray, latency: int) -> np.ndarray:
+        phi, delta = self.split(x)
+        return self.weighted(self.raw(self.moved(self.poses(phi)[0], delta), latency))
+
+    def jacobian(self, x: np.ndarray, latency: int) -> np.ndarray:
+        phi, delta = self.split(x)
+        pose = self.poses(phi)
+        cols = []
+        if len(phi):
+            r = self.weighted(self.raw(self.moved(pose[1:], delta), latency))
+            cols.append(((r[0::2] - r[1::2]) / (2 * FD_STEP)).T)
+        q = self.moved(pose[0], delta)[self.frames(latency)]
+        rx, ry = q[:, 0] - self.p0[0] - delta[0], q[:, 1] - self.p0[1] - delta[1]
+        zero, one = np.zeros(self.n), np.ones(self.n)
+        for d in ((one, zero, zero), (zero, one, zero), (-ry, rx, one)):
+            cols.append(self.weighted(np.stack(d, axis=-1))[:, None])
+        return np.hstack(cols)
+
+    def cost(self, x: np.ndarray, latency: int) -> float:
+        r = self.residual(x, latency)
+        return float(r @ r)
+
+    def fit(self, x0: np.ndarray, latency: int, bounds) -> np.ndarray:
+        sol = least_squares(lambda x: self.residual(x, latency),
+                            np.clip(x0, bounds[0] + 1e-12, bounds[1] - 1e-12),
+                            jac=lambda x: self.jacobian(x, latency), bounds=bounds,
+                            method="trf", x_scale="jac", ftol=1e-9, xtol=1e-8, gtol=1e-9,
+                            max_nfev=MAX_NFEV)
+        return sol.x
+
+    def reweight(self, x: np.ndarray, latency: int) -> None:
+        """Set σ_p, σ_θ to the noise the residuals show (degrees of freedom counted)."""
+        phi, delta = self.split(x)
+        d = self.raw(self.moved(self.poses(phi)[0], delta), latency)
+        dof = max(0.5, 1.0 - len(x) / (3.0 * self.n))
+        self.sigma = np.maximum(NOISE_FLOOR, np.sqrt(
+            [np.mean(d[:, :2] ** 2) / dof, np.mean(d[:, 2] ** 2) / dof]))
+
+
+def _rms(d: np.ndarray) -> dict[str, float]:
+    return {a: float(np.sqrt(np.mean(d[:, j] ** 2))) for j, a in enumerate(AXES)}
+
+
+def _nrmse(rms: dict[str, float], z: np.ndarray) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for j, a in enumerate(AXES):
+        span = float(np.ptp(z[:, j]))
+        out[a] = rms[a] / span if span > 1e-9 else None
+    return out
+
+
+def _uncertainty(Jw: np.ndarray, p: int, s2: float):
+    """Std of the first ``p`` parameters (log scale) and the flattest direction among
+    them: None, or (the smallest std among the flat directions, their unit vectors as
+    rows), a direction being flat when its std exceeds :data:`FLAT_LOG_STD`.
+
+    The covariance is s² (JᵀJ)⁻¹ of the whole vector (the start-pose correction
+    included, so its uncertainty widens the constants'); a singular value below
+    1e-12 of the largest counts as zero (an infinite std).
+    """
+    _, sv, Vt = np.linalg.svd(Jw, full_matrices=False)
+    tiny = sv <= 1e-12 * max(sv[0], 1e-300)
+    inv2 = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, sv) ** 2)
+    var = (Vt.T * inv2) @ Vt * s2
+    std = np.sqrt(np.maximum(np.diag(var)[:p], 0.0))
+    _, sp, Vp = np.linalg.svd(Jw[:, :p], full_matrices=False)
+    sp = np.concatenate([sp, np.zeros(p - len(sp))])
+    with np.errstate(divide="ignore"):
+        dir_std = np.where(sp <= 1e-12 * max(sp[0], 1e-300), np.inf, math.sqrt(s2) / sp)
+    if tiny.any():
+        std = np.where(np.abs(Vt[tiny][:, :p]).max(axis=0) > 1e-6, np.inf, std)
+    flat = dir_std > FLAT_LOG_STD
+    if not flat.any():
+        return std, None
+    return std, (float(min(dir_std[flat].min(), 1e300)), Vp[flat])
+
+
+def _combination_name(v: np.ndarray, names: Sequence[str]) -> str:
+    """A direction in log-parameter space as a product of powers, e.g. ``a/b``."""
+    big = np.argsort(-np.abs(v))
+    lead = v[big[0]]
+    parts = []
+    for i in big:
+        e = v[i] / lead
+        if abs(e) < 0.2:
+            continue
+        parts.append((names[i], round(float(e), 1)))
+    num = [n if abs(e - 1) < 0.15 else f"{n}^{e:g}" for n, e in parts if e > 0]
+    den = [n if abs(e + 1) < 0.15 else f"{n}^{-e:g}" for n, e in parts if e < 0]
+    text = "·".join(num) or "1"
+    return text + ("/" + "·".join(den) if len(den) == 1 else
+                   "/(" + "·".join(den) + ")" if den else "")
+
+
+def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_FIT,
+             progress: Callable[[float, str], None] | None = None) -> IdentifyResult:
+    """Fit the keys ``fit`` (of :data:`FIT_KEYS`) of ``config`` to ``log``.
+
+    Everything not fitted (gains, mapping, limits, layout, the other constants) is
+    taken from ``config``. ``progress(fraction, text)`` is called as the fit runs.
+    """
+    keys = parse_fit(fit)
+    base = log_config(config, log)
+    log = log.with_times(np.arange(log.samples) * base.controller.period)
+    cont = [k for k in PARAM_KEYS if k in keys]
+    fit_latency = LATENCY in keys
+    initial: dict[str, Any] = {k: _value(base, k) for k in keys}
+    warnings: list[str] = []
+    u = np.asarray(log.voltages, dtype=float) if log.open_loop else controller_voltages(log, base)
+    if log.open_loop and np.any(np.abs(u) > base.motor.u_max + 1e-9):
+        warnings.append(f"the log holds voltages beyond motor.u_max = {base.motor.u_max:g} V; "
+                        "they are replayed as logged")
+    structural = all(k in cont for k in SCALE_KEYS)
+    names, phi0, to_params, (lo, hi) = _parametrization(base, cont, structural)
+    p_lim, t_lim = START_BOUND
+    bounds = (np.concatenate([lo, [-p_lim, -p_lim, -t_lim]]),
+              np.concatenate([hi, [p_lim, p_lim, t_lim]]))
+    x0 = np.concatenate([phi0, np.zeros(3)])
+    prob = _Problem(base, log, u, to_params, progress)
+    lat_range = LIMITS[LATENCY]
+    latencies = list(range(int(lat_range.lo), min(int(lat_range.hi), log.samples // 2) + 1))
+    lat0 = base.plant.camera_latency
+    if config.plant.camera_noise_pos > 0:
+        prob.sigma[0] = config.plant.camera_noise_pos
+    if config.plant.camera_noise_heading > 0:
+        prob.sigma[1] = config.plant.camera_noise_heading
+    try:
+        x, lat, _ = _search(prob, x0, lat0, fit_latency, latencies, bounds)
+        prob.reweight(x, lat)  # weights from the noise the residuals show, then refit
+        prob.fitted_at = None
+        x, lat, costs = _search(prob, x, lat, fit_latency, latencies, bounds)
+        prob.reweight(x, lat)
+        r = prob.residual(x, lat)
+        Jw = prob.jacobian(x, lat)
+    except (FloatingPointError, np.linalg.LinAlgError, ValueError) as exc:
+        if isinstance(exc, OmnitunerError):
+            raise
+        raise LogError(f"{log.source}: the fit failed ({exc}); check the log and the "
+                       "--preset it was recorded with") from None
+    phi = x[:-3]
+    dof_n = max(1, len(r) - len(x) - int(fit_latency))
+    s2 = float(r @ r) / dof_n
+    tq = float(student_t.ppf(0.5 + CONFIDENCE / 2, dof_n))
+    fitted: dict[str, Estimate] = {}
+    combos: dict[str, Estimate] = {}
+    identifiable = True
+    if len(phi):
+        std_phi, flat = _uncertainty(Jw, len(phi), s2)
+        weight = np.zeros(len(phi))
+        if flat is not None:
+            identifiable = False
+            worst, dirs = flat
+            weight = np.sqrt(np.sum(dirs**2, axis=0))  # share of each key in the flat span
+            size = (f"a factor {math.exp(worst):.3g} either way fits as well"
+                    if worst < 50 else "any value fits as well")
+            what = (_combination_name(dirs[0], names) if len(dirs) == 1 else
+                    "any of " + ", ".join(n for n, w in zip(names, weight, strict=True)
+                                          if w > 0.2))
+            warnings.append(f"not identifiable: the log hardly constrains {what} ({size}): "
+                            "excite the robot more (a longer or richer move)")
+        est = {}
+        for j, n in enumerate(names):
+            value = float(np.exp(phi[j]))
+            if weight[j] > 0.2:
+                est[n] = Estimate(None, None, None)  # a value along a flat direction
+            else:
+                est[n] = Estimate(value, value * float(std_phi[j]),
+                                  (float(np.exp(phi[j] - tq * std_phi[j])),
+                                   float(np.exp(phi[j] + tq * std_phi[j]))))
+        if identifiable:
+            for n, e in est.items():
+                if e.std > POOR_REL_STD * e.value:
+                    warnings.append(f"{n} is poorly determined "
+                                    f"(± {100 * e.std / e.value:.0f} %)")
+        if structural:
+            identifiable = False
+            combos = {n: e for n, e in est.items() if e.value is not None}
+            text = ", ".join(f"{n} = {e.value:.4g} {UNITS[n]}" for n, e in combos.items())
+            anchor = (f"the assumed motor.beta = {base.motor.beta:g} kg/s"
+                      if "motor.beta" not in cont else "nothing the log holds")
+            warnings.append(
+                "not identifiable: a log of poses (and voltages) fixes only "
+                "robot.mass/motor.alpha, robot.inertia/motor.alpha and motor.beta/motor.alpha "
+                f"({text}); motor.alpha, robot.mass and robot.inertia together would rest on "
+                f"{anchor}: weigh the robot and fit without robot.mass")
+            fitted.update({k: Estimate(None, None, None) for k in cont})
+        else:
+            fitted.update(est)
+    final = {k: float(v[0]) for k, v in to_params(phi[None, :]).items()} if len(phi) else {}
+    if fit_latency:
+        fitted[LATENCY] = _latency_estimate(costs, lat)
+    fitted = {k: fitted[k] for k in keys if k in fitted}
+    fitted_config = _with_values(config, final, lat)
+    camera = prob.camera(x, lat)
+    camera0 = prob.camera(x0, lat0)
+    z = prob.z
+    d_final, d_init = camera - z, camera0 - z
+    for d in (d_final, d_init):
+        d[:, 2] = wrap(VECTOR, d[:, 2])
+    rms, rms0 = _rms(d_final), _rms(d_init)
+    if progress is not None:
+        progress(1.0, "done")
+    return IdentifyResult(
+        fitted=fitted, initial=initial, identifiable=identifiable, warnings=tuple(warnings),
+        rms=rms, nrmse=_nrmse(rms, z), rms_initial=rms0, nrmse_initial=_nrmse(rms0, z),
+        samples=log.samples, noise=(float(prob.sigma[0]), float(prob.sigma[1])),
+        start=tuple(float(v) for v in (*(prob.p0 + x[-3:-1]), z[0, 2] + x[-1])),
+        combinations=combos, config=fitted_config, predicted=_ro(camera),
+        predicted_initial=_ro(camera0), voltages=_ro(u), open_loop=log.open_loop,
+        model="paper" if base.plant.model == "paper" else "exact",
+        simulations=prob.simulations)
+
+
+def _parametrization(base: Config, cont: list[str], structural: bool):
+    """Names, start φ₀, φ -> batch params, and bounds of the fitted constants."""
+    m0, r0 = base.motor, base.robot
+    if structural:
+        # Only the ratios to α are determined: fit log(m/α), log(J/α), log(β/α); anchor
+        # the scale on β if it is not fitted, else on α.
+        names = [n for _, n in RATIOS]
+        phi0 = np.log([r0.mass / m0.alpha, r0.inertia / m0.alpha, m0.beta / m0.alpha])
+        anchor_beta = "motor.beta" not in cont
+
+        def to_params(phis: np.ndarray) -> dict[str, np.ndarray]:
+            rm, rj, rb = np.exp(phis).T
+            alpha = m0.beta / rb if anchor_beta else np.full(len(rb), m0.alpha)
+            return {"motor.alpha": alpha, "motor.beta": rb * alpha, "robot.mass": rm * alpha,
+                    "robot.inertia": rj * alpha}
+
+        a = LIMITS["motor.alpha"]
+        lo = np.log([LIMITS[k].lo / a.hi for k, _ in RATIOS])
+        hi = np.log([LIMITS[k].hi / a.lo for k, _ in RATIOS])
+        return names, phi0, to_params, (lo, hi)
+
+    def to_params(phis: np.ndarray) -> dict[str, np.ndarray]:  # noqa: F811
+        return {k: np.exp(phis[:, j]) for j, k in enumerate(cont)}
+
+    phi0 = np.log([float(_value(base, k)) for k in cont]) if cont else np.zeros(0)
+    lo = np.log([LIMITS[k].lo for k in cont]) if cont else np.zeros(0)
+    hi = np.log([LIMITS[k].hi for k in cont]) if cont else np.zeros(0)
+    return list(cont), phi0, to_params, (lo, hi)
+
+
+def _search(prob: _Problem, x: np.ndarray, lat: int, fit_latency: bool, latencies: list[int],
+            bounds) -> tuple[np.ndarray, int, dict[int, float]]:
+    """Fit the constants at the best latency. Returns x, latency and the profile cost
+    (the best cost with the constants refitted) of every candidate latency.
+
+    The replay does not depend on the latency, so the residual AND the Jacobian of
+    every latency are shifts of the one batch simulation already run: one
+    Gauss-Newton step from x predicts each latency's refitted cost for free. The
+    fit moves to the best predicted latency until it stays put.
+    """
+    if not fit_latency:
+        x = prob.fit(x, lat, bounds)
+        return x, lat, {lat: prob.cost(x, lat)}
+    for _ in range(MAX_ROUNDS):
+        profile = _profile(prob, x, latencies, bounds)
+        best = min(profile, key=lambda la: profile[la][0])
+        if best == lat and prob.fitted_at == (x.tobytes(), lat):
+            break
+        lat = best
+        x = prob.fit(profile[best][1], lat, bounds)
+        prob.fitted_at = (x.tobytes(), lat)
+    profile = _profile(prob, x, latencies, bounds)
+    return x, lat, {la: c for la, (c, _) in profile.items()}
+
+
+def _profile(prob: _Problem, x: np.ndarray, latencies: list[int],
+             bounds) -> dict[int, tuple[float, np.ndarray]]:
+    """latency -> (cost after one Gauss-Newton step from x, that step's x)."""
+    out = {}
+    for la in latencies:
+        r, J = prob.residual(x, la), prob.jacobian(x, la)
+        step = np.linalg.lstsq(J, -r, rcond=None)[0]
+        xn = np.clip(x + step, bounds[0], bounds[1])
+        rn = r + J @ (xn - x)
+        out[la] = (float(rn @ rn), xn)
+    return out
+
+
+def _latency_estimate(costs: dict[int, float], lat: int) -> Estimate:
+    """Relative likelihood exp(-ΔS/2) over the candidate latencies: std and 95 % set."""
+    ls = np.array(sorted(costs))
+    s = np.array([costs[int(la)] for la in ls])
+    w = np.exp(-0.5 * (s - s.min()))
+    w /= w.sum()
+    mean = float(w @ ls)
+    std = float(np.sqrt(w @ (ls - mean) ** 2))
+    order = np.argsort(-w)
+    mass, chosen = 0.0, []
+    for i in order:
+        chosen.append(int(ls[i]))
+        mass += w[i]
+        if mass >= CONFIDENCE:
+            break
+    return Estimate(lat, std, (float(min(chosen)), float(max(chosen))))
+
+
+def _value(config: Config, key: str) -> Any:
+    section, name = key.split(".")
+    return getattr(getattr(config, section), name)
+
+
+def _with_values(config: Config, params: dict[str, float], latency: int) -> Config:
+    m, r = config.motor, config.robot
+    m = replace(m, alpha=params.get("motor.alpha", m.alpha), beta=params.get("motor.beta",
+                                                                               m.beta))
+    r = replace(r, mass=params.get("robot.mass", r.mass),
+                inertia=params.get("robot.inertia", r.inertia))
+    return replace(config, motor=m, robot=r, plant=replace(config.plant,
+                                                           camera_latency=latency))
+
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def apply_fitted(config: Config, result: IdentifyResult) -> Config:
+    """``config`` with the values the log determined (the others unchanged)."""
+    values = result.fitted_values()
+    latency = int(values.pop(LATENCY, config.plant.camera_latency))
+    return _with_values(config, values, latency)

@@ -1,0 +1,192 @@
+"""System identification: logs of the project's own plants fitted back.
+
+The logs are made by ``simulate`` on the ``exact`` and the ``pymunk`` plants (pymunk
+is an independent integrator, not the batch replay the fit uses) with motor
+constants and a camera latency the fit is not told, plus camera noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim import simulate, simulate_batch
+from sim.errors import ConfigError, LogError
+from sim.identify import controller_voltages, identify, parse_fit
+from sim.plants import member_config
+from sim.robotlog import make_log
+from sim.simulate import replay_batch
+from tests.helpers import cfg
+
+#: What the logs are made with and the fit must find.
+ALPHA, BETA, LATENCY = 1.2, 11.5, 2  # [N/V], [kg/s], [frames]
+NOISE = ("plant.camera_noise_pos=0.001", "plant.camera_noise_heading=0.01")
+
+
+def hidden(model: str, *more: str):
+    return cfg(f"plant.model={model}", f"motor.alpha={ALPHA}", f"motor.beta={BETA}",
+               f"plant.camera_latency={LATENCY}", *NOISE, "plant.seed=3", *more)
+
+
+@pytest.fixture(scope="module", params=["exact", "pymunk"])
+def closed_loop(request):
+    truth = hidden(request.param)
+    r = simulate(truth)
+    return truth, r, make_log(r.t, r.measured, source=f"{request.param}.csv")
+
+
+@pytest.fixture(scope="module")
+def closed_fit(closed_loop):
+    _, _, log = closed_loop
+    return identify(log, cfg())  # the preset's catalogue alpha, beta and no latency
+
+
+# --- the pieces the fit stands on -------------------------------------------------------
+
+
+def test_replay_batch_members_equal_single_runs():
+    """One batch with its own alpha, beta, m, J per member == separate runs."""
+    c = cfg("plant.model=exact")
+    params = {"motor.alpha": np.array([1.2, 1.6]), "motor.beta": np.array([11.0, 8.0]),
+              "robot.mass": np.array([2.5, 3.5]), "robot.inertia": np.array([0.012, 0.02])}
+    batch = simulate_batch(c, params=params)
+    for i in range(2):
+        single = simulate(member_config(c, params, i))
+        # the members share the finest RK4 step any needs: equal to well below 1 um
+        np.testing.assert_allclose(batch.pose[i], single.pose, rtol=0, atol=1e-6)
+        alone = simulate_batch(c, params={k: v[i:i + 1] for k, v in params.items()})
+        np.testing.assert_allclose(alone.pose[0], single.pose, rtol=0, atol=1e-12)
+        # replaying the voltages of that run reproduces its trajectory
+        replay = replay_batch(member_config(c, params, i), single.u)
+        np.testing.assert_allclose(replay.pose[0], single.pose, rtol=0, atol=1e-12)
+
+
+def test_controller_voltages_are_recomputed_from_the_logged_poses(closed_loop):
+    truth, r, log = closed_loop
+    u = controller_voltages(log, replace(truth, step=replace(truth.step,
+                                                             start=tuple(log.pose[0]))))
+    np.testing.assert_allclose(u, r.u, atol=1e-12)
+
+
+# --- fit-back ---------------------------------------------------------------------------
+
+
+def test_closed_loop_log_is_fitted_back(closed_loop, closed_fit):
+    f = closed_fit.fitted
+    assert f["motor.alpha"].value == pytest.approx(ALPHA, rel=0.03)
+    assert f["motor.beta"].value == pytest.approx(BETA, rel=0.03)
+    assert f["plant.camera_latency"].value == LATENCY
+    assert closed_fit.identifiable and not closed_fit.warnings
+    for key, true in (("motor.alpha", ALPHA), ("motor.beta", BETA)):
+        e = f[key]
+        assert abs(e.value - true) < 4 * e.std  # the uncertainty is honest, not tiny
+        assert e.ci95[0] < e.value < e.ci95[1]
+    # the noise estimated from the residuals is the camera's
+    assert closed_fit.noise[0] == pytest.approx(0.001, rel=0.15)
+    assert closed_fit.noise[1] == pytest.approx(0.01, rel=0.15)
+    # rms per axis: from far off to the noise level
+    for axis in ("x", "y"):
+        assert closed_fit.rms[axis] < 0.0015 < 0.01 < closed_fit.rms_initial[axis]
+    assert closed_fit.initial == {"motor.alpha": 1.4543, "motor.beta": 9.094,
+                                  "plant.camera_latency": 0}
+
+
+def test_fitted_model_predicts_another_move(closed_fit):
+    """A move not in the log: the fitted model within 5 mm of the hidden plant."""
+    step = replace(closed_fit.config.step, target=(-0.4, 0.25, -0.8), duration=2.5)
+    fitted = replace(closed_fit.config, step=step,
+                     plant=replace(closed_fit.config.plant, model="exact"))
+    truth = replace(hidden("exact"), step=step)
+    truth = replace(truth, plant=replace(truth.plant, camera_noise_pos=0.0,
+                                         camera_noise_heading=0.0))
+    a, b = simulate(fitted), simulate(truth)
+    assert np.max(np.hypot(*(a.pose[:, :2] - b.pose[:, :2]).T)) < 0.005
+    # while the preset's catalogue constants miss it by centimetres
+    guess = replace(fitted, motor=cfg().motor, plant=replace(fitted.plant, camera_latency=0))
+    c = simulate(guess)
+    assert np.max(np.hypot(*(c.pose[:, :2] - b.pose[:, :2]).T)) > 0.02
+
+
+def test_open_loop_voltage_log_fits_alpha_and_beta_with_the_mass_known():
+    truth = hidden("pymunk", "plant.camera_latency=1", "step.duration=2")
+    r = simulate(truth, [6.0, -3.0, 2.0])
+    log = make_log(r.t, r.measured, r.u, source="open.csv")
+    res = identify(log, cfg())
+    assert res.open_loop
+    assert res.fitted["motor.alpha"].value == pytest.approx(ALPHA, rel=0.03)
+    assert res.fitted["motor.beta"].value == pytest.approx(BETA, rel=0.03)
+    assert res.fitted["plant.camera_latency"].value == 1
+    # the replayed voltages are the logged ones, not a controller's
+    np.testing.assert_array_equal(res.voltages, r.u)
+
+
+def test_alpha_mass_and_inertia_together_are_not_identifiable(closed_loop):
+    _, _, log = closed_loop
+    res = identify(log, cfg(), "motor.alpha,robot.mass,robot.inertia,plant.camera_latency")
+    assert res.identifiable is False
+    text = " ".join(res.warnings)
+    for combo in ("robot.mass/motor.alpha", "robot.inertia/motor.alpha",
+                  "motor.beta/motor.alpha"):
+        assert combo in text
+    # no numbers that mean nothing ...
+    for key in ("motor.alpha", "robot.mass", "robot.inertia"):
+        assert res.fitted[key].value is None and res.fitted[key].std is None
+    # ... but the ratios the log does fix, right
+    m, J = cfg().robot.mass, cfg().robot.inertia
+    c = res.combinations
+    assert c["robot.mass/motor.alpha"].value == pytest.approx(m / ALPHA, rel=0.03)
+    assert c["robot.inertia/motor.alpha"].value == pytest.approx(J / ALPHA, rel=0.03)
+    assert c["motor.beta/motor.alpha"].value == pytest.approx(BETA / ALPHA, rel=0.03)
+    assert res.fitted["plant.camera_latency"].value == LATENCY
+
+
+def test_mass_with_the_motor_known_is_fitted():
+    """m alone (alpha, beta known) is identifiable: the log fixes m/alpha."""
+    truth = cfg("plant.model=exact", "robot.mass=3.6", *NOISE, "plant.seed=5")
+    r = simulate(truth)
+    res = identify(make_log(r.t, r.measured), cfg(), "robot.mass")
+    assert res.identifiable
+    assert res.fitted["robot.mass"].value == pytest.approx(3.6, rel=0.03)
+
+
+def test_a_log_without_rotation_hardly_fixes_the_inertia():
+    """Without a heading move J is barely excited: the fit says so; with one it is not."""
+    rel = {}
+    for target in ("0.4,0,0", "0.4,0,1.0"):
+        over = ("controller.mapping=decoupled", f"step.target={target}")
+        r = simulate(cfg("plant.model=exact", *over, *NOISE))
+        res = identify(make_log(r.t, r.measured), cfg(*over), "motor.alpha,robot.inertia")
+        e = res.fitted["robot.inertia"]
+        rel[target] = e.std / e.value
+        poorly = any("robot.inertia is poorly determined" in w for w in res.warnings)
+        assert poorly == (target == "0.4,0,0")
+        assert e.ci95[0] < cfg().robot.inertia < e.ci95[1]
+    assert rel["0.4,0,0"] > 0.1 > 0.02 > rel["0.4,0,1.0"]
+
+
+def test_fit_keys_are_checked():
+    assert parse_fit("plant.camera_latency, motor.alpha") == ("motor.alpha",
+                                                              "plant.camera_latency")
+    with pytest.raises(ConfigError, match="robot.L"):
+        parse_fit("robot.L")
+    with pytest.raises(ConfigError, match="at least one"):
+        parse_fit(" , ")
+
+
+def test_short_or_mismatched_logs_are_refused():
+    r = simulate(cfg("plant.model=exact", "step.duration=0.1"))
+    with pytest.raises(LogError, match="at least 10"):
+        identify(make_log(r.t, r.measured), cfg())
+    r = simulate(cfg("plant.model=exact", "step.duration=0.5"), [1.0, 1.0, 1.0])
+    with pytest.raises(LogError, match="2 voltage columns but the robot has 3 wheels"):
+        identify(make_log(r.t, r.measured, r.u[:, :2]), cfg())
+
+
+def test_a_log_of_a_robot_at_rest_identifies_nothing():
+    """Zero voltages, no motion: every alpha and beta fits equally well."""
+    r = simulate(cfg("plant.model=exact", "step.duration=1", *NOISE), [0.0, 0.0, 0.0])
+    res = identify(make_log(r.t, r.measured, r.u), cfg(), "motor.alpha,motor.beta")
+    assert res.identifiable is False
+    assert any("hardly constrains" in w and "motor.alpha" in w for w in res.warnings)
