@@ -1,0 +1,115 @@
+"""``omnituner identify``: fit the plant's unknowns to a log of the real robot."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import common
+
+_SCALE = {"x": (1000.0, "mm"), "y": (1000.0, "mm"), "theta": (1.0, "rad")}
+
+
+def _num(v: float | None) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.4g}"
+
+
+def fit_note(log_source: str, result, keys: tuple[str, ...]) -> str:
+    """The note a saved preset carries: the log, what was fitted and how well."""
+    from sim.identify import UNITS
+
+    parts = []
+    for k, e in result.fitted.items():
+        if e.value is None:
+            parts.append(f"{k} not determined")
+        elif k == "plant.camera_latency":
+            parts.append(f"{k} = {e.value} frames")
+        else:
+            parts.append(f"{k} = {e.value:.4g} ± {e.std:.2g} {UNITS[k]}")
+    rms = ", ".join(f"{a} {result.rms[a] * s:.3g} {u}" for a, (s, u) in _SCALE.items())
+    note = (f"Identified by omnituner identify from {log_source} ({result.samples} samples, "
+            f"{'open' if result.open_loop else 'closed'} loop, {result.model} model): "
+            f"{'; '.join(parts)}. Fit rms {rms}.")
+    if not result.identifiable:
+        note += " NOT identifiable: " + " ".join(result.warnings)
+    return note[:10_000]
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from sim.identify import UNITS, identify, parse_fit
+    from sim.robotlog import read_log
+
+    config = common.config_from(args)
+    keys = parse_fit(args.fit)
+    log = read_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
+    result = identify(log, config, keys)
+    saved = None
+    if args.save_preset:
+        from dataclasses import replace
+
+        from sim.identify import apply_fitted
+
+        preset_config = apply_fitted(config, result)
+        preset_config = replace(preset_config, plant=replace(preset_config.plant,
+                                                             model=config.plant.model))
+        saved = common.library(args).save(args.save_preset, preset_config,
+                                          fit_note(str(args.log), result, keys))
+    if args.json:
+        out = result.to_dict()
+        out["log"] = {"source": log.source, "messages": log.messages, "note": log.note}
+        if saved is not None:
+            out["preset"] = str(saved)
+        print(common.dump(out))
+        return 0
+    kind = ("open loop (logged voltages)" if result.open_loop
+            else "closed loop (voltages recomputed from the controller's gains)")
+    print(f"{log.source}: {result.samples} samples at {config.controller.rate_hz:g} Hz, {kind}; "
+          f"{result.model} model")
+    if log.note:
+        print(f"  {log.note}")
+    print(f"{'':28} {'before':>9}    {'after':>9} {'± std':>9}   95 % interval")
+    for k, e in result.fitted.items():
+        unit = UNITS.get(k, "")
+        label = f"{k} [{unit}]"
+        if e.value is None:
+            print(f"{label:28} {_num(result.initial[k]):>9} -> {'not determined':>19}")
+            continue
+        lo, hi = e.ci95
+        print(f"{label:28} {_num(result.initial[k]):>9} -> {_num(e.value):>9} "
+              f"{'± ' + _num(e.std):>9}   [{_num(lo)}, {_num(hi)}]")
+    for n, e in result.combinations.items():
+        lo, hi = e.ci95
+        print(f"{n + ' [' + UNITS[n] + ']':28} {'':>9}    {_num(e.value):>9} "
+              f"{'± ' + _num(e.std):>9}   [{_num(lo)}, {_num(hi)}]")
+    rms = "   ".join(f"{a} {result.rms_initial[a] * s:.3g} -> {result.rms[a] * s:.3g} {u}"
+                     for a, (s, u) in _SCALE.items())
+    print(f"rms  {rms}")
+    print(f"camera noise (from the residuals): {result.noise[0] * 1000:.3g} mm, "
+          f"{result.noise[1]:.3g} rad")
+    for w in result.warnings:
+        print(f"warning: {w}")
+    if saved is not None:
+        print(f"saved preset {args.save_preset!r} to {saved}", file=sys.stderr)
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("identify", help="fit the motor constants (and more) to a robot log",
+                       description="Fit the plant's unknowns to a log of the real robot: a CSV "
+                       "(t, x, y, theta [, u1..uN] [, target_x, target_y, target_theta]) or a "
+                       "ROS 2 bag (rosbag2 folder, .mcap, .db3 or a zip of the folder).")
+    p.add_argument("log", help="CSV file or ROS 2 bag")
+    p.add_argument("--topic", default=None,
+                   help="bag: pose topic (PoseStamped, Pose2D or Odometry)")
+    p.add_argument("--voltage-topic", default=None,
+                   help="bag: wheel voltages topic (Float64MultiArray); replays open loop")
+    common.add_config_args(p)
+    p.add_argument("--fit", default="motor.alpha,motor.beta,plant.camera_latency",
+                   help="comma-separated keys among motor.alpha, motor.beta, robot.mass, "
+                   "robot.inertia, plant.camera_latency (default: %(default)s)")
+    p.add_argument("--save-preset", default=None, metavar="NAME",
+                   help="save a preset with the fitted values and a note on the fit")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_identify)

@@ -1,0 +1,49 @@
+"""Write ``static/example-log.csv``: a step logged by omnituner's OWN simulated plant.
+
+Not a real robot: the pymunk plant of ``robopersia-2005`` with motor constants and a
+camera latency that differ from the preset's (the "unknowns" ``omnituner identify``
+should recover) and camera noise, on the preset's 50 Hz controller. The values that
+made it are written into the file's comment lines.
+
+    python scripts/make_example_log.py [--out static/example-log.csv]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sim import load_preset, simulate  # noqa: E402
+from sim.robotlog import make_log, to_csv  # noqa: E402
+
+#: The plant the log was made with: what a fit should find (pymunk, seed 7).
+HIDDEN = ("plant.model=pymunk", "motor.alpha=1.2", "motor.beta=11.5",
+          "plant.camera_latency=2", "plant.camera_noise_pos=0.001",
+          "plant.camera_noise_heading=0.01", "plant.seed=7")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "static" / "example-log.csv"))
+    args = ap.parse_args()
+    config = load_preset("robopersia-2005", list(HIDDEN))
+    result = simulate(config)
+    log = make_log(result.t, result.measured)
+    comments = [
+        "SIMULATED, not a real robot: made by omnituner's own pymunk plant with",
+        "  python scripts/make_example_log.py",
+        "preset robopersia-2005 (gains, 50 Hz, step to x 0.5 m, y 0.3 m, theta 1 rad) with",
+        "  " + " ".join(f"--set {h}" for h in HIDDEN),
+        "columns: t [s], x [m], y [m], theta [rad]: the camera's poses the controller saw",
+    ]
+    Path(args.out).write_text(to_csv(log, comments, decimals=6), encoding="utf-8")
+    print(f"wrote {args.out} ({log.samples} rows)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
