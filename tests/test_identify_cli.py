@@ -85,7 +85,9 @@ def test_plain_output_is_a_short_table(capsys, example_json):
     code, out, _ = run(capsys, "identify", EXAMPLE)
     assert code == 0
     a = example_json["fitted"]["motor.alpha"]
-    assert re.search(rf"motor.alpha \[N/V\]\s+1.454 ->\s+{a['value']:.4g}\s+± ", out)
+    m = re.search(r"motor.alpha \[N/V\]\s+1.454 ->\s+([\d.]+)\s+± ([\d.]+)", out)
+    assert float(m.group(1)) == pytest.approx(a["value"], abs=0.1 * a["std"])
+    assert float(m.group(2)) == pytest.approx(a["std"], rel=0.05)
     assert "rms  x " in out and " mm" in out and len(out.splitlines()) < 12
 
 

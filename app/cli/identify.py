@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from . import common
@@ -14,6 +15,20 @@ def _num(v: float | None) -> str:
     if v is None:
         return "-"
     return f"{v:.4g}"
+
+
+def _decimals(std: float) -> int:
+    """Decimals that show a value to the second significant digit of its std."""
+    if std <= 0 or not math.isfinite(std):
+        return 0
+    return max(0, 1 - math.floor(math.log10(std)))
+
+
+def _measured(e) -> tuple[str, str, str]:
+    """(value, ± std, [lo, hi]) rounded to what the std allows."""
+    d = _decimals(e.std)
+    lo, hi = e.ci95
+    return f"{e.value:.{d}f}", f"± {e.std:.{d}f}", f"[{lo:.{d}f}, {hi:.{d}f}]"
 
 
 def fit_note(log_source: str, result, keys: tuple[str, ...]) -> str:
@@ -69,20 +84,19 @@ def cmd_identify(args: argparse.Namespace) -> int:
           f"{result.model} model")
     if log.note:
         print(f"  {log.note}")
-    print(f"{'':28} {'before':>9}    {'after':>9} {'± std':>9}   95 % interval")
+    rows = [("", "before", "after", "± std", "95 % interval")]
     for k, e in result.fitted.items():
-        unit = UNITS.get(k, "")
-        label = f"{k} [{unit}]"
+        label = f"{k} [{UNITS.get(k, '')}]"
         if e.value is None:
-            print(f"{label:28} {_num(result.initial[k]):>9} -> {'not determined':>19}")
-            continue
-        lo, hi = e.ci95
-        print(f"{label:28} {_num(result.initial[k]):>9} -> {_num(e.value):>9} "
-              f"{'± ' + _num(e.std):>9}   [{_num(lo)}, {_num(hi)}]")
+            rows.append((label, _num(result.initial[k]), "not determined", "", ""))
+        else:
+            rows.append((label, _num(result.initial[k]), *_measured(e)))
     for n, e in result.combinations.items():
-        lo, hi = e.ci95
-        print(f"{n + ' [' + UNITS[n] + ']':28} {'':>9}    {_num(e.value):>9} "
-              f"{'± ' + _num(e.std):>9}   [{_num(lo)}, {_num(hi)}]")
+        rows.append((f"{n} [{UNITS[n]}]", "", *_measured(e)))
+    width = max(len(r[0]) for r in rows)
+    for r in rows:
+        arrow = "->" if r[1] and r is not rows[0] else "  "
+        print(f"{r[0]:{width}}  {r[1]:>7} {arrow} {r[2]:>14} {r[3]:>9}  {r[4]}".rstrip())
     rms = "   ".join(f"{a} {result.rms_initial[a] * s:.3g} -> {result.rms[a] * s:.3g} {u}"
                      for a, (s, u) in _SCALE.items())
     print(f"rms  {rms}")

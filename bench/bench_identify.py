@@ -1,0 +1,70 @@
+"""Benchmark of ``omnituner identify`` (issue: fit the model to the user's robot, "Speed").
+
+Fits alpha, beta and the camera latency to the shipped 3 s log at 50 Hz
+(``static/example-log.csv``, made by the project's own pymunk plant), starting from
+the ``robopersia-2005`` preset. Baseline in the same run: one plain closed-loop
+``simulate`` of the same 3 s on ``exact``; also one batch replay (the fit's unit of
+work: the parameter set and its 4 central perturbations). Medians over interleaved
+repeats.
+
+    python bench/bench_identify.py [--repeats 7] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from _timing import interleaved_medians  # noqa: E402
+
+from sim import load_preset, simulate  # noqa: E402
+from sim.identify import controller_voltages, identify, log_config  # noqa: E402
+from sim.robotlog import read_log  # noqa: E402
+from sim.simulate import replay_batch  # noqa: E402
+
+TARGET_S = 3.0  # [s] the issue's bound for this fit
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    config = load_preset("robopersia-2005")
+    log = read_log(ROOT / "static" / "example-log.csv", config.controller.rate_hz)
+    exact = load_preset("robopersia-2005", ["plant.model=exact", "step.duration=3"])
+    base = log_config(config, log)
+    u = controller_voltages(log, base)
+    params = {"motor.alpha": 1.4543 * np.exp([0, 1e-5, -1e-5, 0, 0]),
+              "motor.beta": 9.094 * np.exp([0, 0, 0, 1e-5, -1e-5])}
+    jobs = {
+        "identify": lambda: identify(log, config),
+        "simulate": lambda: simulate(exact),
+        "replay_batch": lambda: replay_batch(base, u, params),
+    }
+    med = interleaved_medians(jobs, args.repeats)
+    res = identify(log, config)
+    ratio = med["identify"] / med["simulate"]
+    if args.json:
+        print(json.dumps({**{f"{k}_s": v for k, v in med.items()}, "ratio_to_simulate": ratio,
+                          "batch_simulations": res.simulations, "samples": log.samples,
+                          "repeats": args.repeats}))
+        return 0
+    print(f"median of {args.repeats}, {log.samples} samples, fit alpha, beta, latency:")
+    print(f"  identify                        {med['identify']:7.3f} s  "
+          f"({res.simulations} batch replays, {ratio:.0f}x one simulate)   "
+          f"target <= {TARGET_S:g} s")
+    print(f"  baseline: one simulate (exact)  {med['simulate'] * 1000:7.2f} ms")
+    print(f"  one batch replay (5 members)    {med['replay_batch'] * 1000:7.2f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
