@@ -24,3 +24,7 @@ class PresetError(OmnitunerError):
 
 class ExportError(OmnitunerError):
     """A preset cannot be written in the asked format (bad node name, non-finite value)."""
+
+
+class LogError(OmnitunerError):
+    """A robot log cannot be used: missing column, bad value, wrong rate, unknown topic."""
