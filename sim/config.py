@@ -93,6 +93,8 @@ class RobotConfig:
     rollers: int = 22  # [-] n, rollers per wheel
     half_gap_mm: float = 2.0  # [mm] c, arc from gap middle to roller end (eq. 4)
     body_radius: float = 0.09  # [m] radius of the round chassis (18 cm base)
+    com_height: float = 0.0  # [m] centre of mass above the floor; 0 = no load transfer
+    wheel_inertia: float = 1.8e-5  # [kg m^2] one wheel about its axle (40 g, 30 mm disc)
 
     def __post_init__(self) -> None:
         angles = self.wheel_angles_deg
@@ -112,6 +114,10 @@ class RobotConfig:
         _ranged_int("robot.rollers", self.rollers)
         _ranged("robot.half_gap_mm", self.half_gap_mm)
         _ranged("robot.body_radius", self.body_radius)
+        _non_negative("robot.com_height", self.com_height)
+        _ranged("robot.com_height", self.com_height)
+        _non_negative("robot.wheel_inertia", self.wheel_inertia)
+        _ranged("robot.wheel_inertia", self.wheel_inertia)
         if self.half_angle_rad <= 0:
             raise ConfigError(
                 f"robot.half_gap_mm = {self.half_gap_mm:g} mm leaves no roller: with "
@@ -136,11 +142,16 @@ class MotorConfig:
     alpha: float = 1.4543  # [N/V] force per volt at stall
     beta: float = 9.0940  # [kg/s] back-EMF damping per wheel
     u_max: float = 12.0  # [V] supply voltage; |U_i| is clipped to it
+    gear_ratio: float = 14.0  # [-] G, motor turns per wheel turn (as in from_catalogue)
+    rotor_inertia: float = 3.8e-7  # [kg m^2] rotor about the motor shaft (22 mm coreless)
 
     def __post_init__(self) -> None:
         _ranged("motor.alpha", self.alpha)
         _ranged("motor.beta", self.beta)
         _ranged("motor.u_max", self.u_max)
+        _ranged("motor.gear_ratio", self.gear_ratio)
+        _non_negative("motor.rotor_inertia", self.rotor_inertia)
+        _ranged("motor.rotor_inertia", self.rotor_inertia)
 
     @classmethod
     def from_catalogue(
@@ -150,11 +161,13 @@ class MotorConfig:
         armature_resistance: float,
         wheel_radius_mm: float,
         u_max: float = 12.0,
+        rotor_inertia: float = 3.8e-7,
     ) -> MotorConfig:
         """alpha = G k_t / (R_a r), beta = G^2 k_t k_e / (R_a r^2), with k_e = k_t in SI.
 
         gear_ratio G [-], torque_constant k_t [N m/A], armature_resistance R_a [ohm],
-        wheel_radius_mm r [mm], u_max [V].
+        wheel_radius_mm r [mm], u_max [V], rotor_inertia [kg m^2] (about the motor
+        shaft; the traction plant sees it at the rim as G^2 J_rotor / r^2).
         """
         _positive("motor.gear_ratio", gear_ratio, 1e4)
         _positive("motor.torque_constant", torque_constant, 100.0)
@@ -164,7 +177,8 @@ class MotorConfig:
         k = torque_constant
         alpha = gear_ratio * k / (armature_resistance * r)
         beta = gear_ratio**2 * k * k / (armature_resistance * r * r)
-        return cls(alpha=alpha, beta=beta, u_max=u_max)
+        return cls(alpha=alpha, beta=beta, u_max=u_max, gear_ratio=float(gear_ratio),
+                   rotor_inertia=float(rotor_inertia))
 
     @property
     def top_speed(self) -> float:
@@ -222,6 +236,8 @@ class PlantConfig:
     walls: bool = False  # pymunk only: field walls around the origin
     field_half_x: float = 2.0  # [m] half length of the walled field
     field_half_y: float = 1.5  # [m] half width of the walled field
+    traction: bool = False  # wheel loads, Coulomb friction and slip (exact, pymunk)
+    friction_mu: float = 0.6  # [-] Coulomb coefficient, roller on floor (rubber on carpet)
 
     def __post_init__(self) -> None:
         _choice("plant.model", self.model, MODELS)
@@ -236,6 +252,10 @@ class PlantConfig:
         _integer("plant.seed", self.seed, 0, 2**32 - 1)
         _positive("plant.field_half_x", self.field_half_x, 100.0)
         _positive("plant.field_half_y", self.field_half_y, 100.0)
+        if not isinstance(self.traction, bool):
+            raise ConfigError(f"plant.traction must be on or off (got {self.traction!r})")
+        _positive("plant.friction_mu", self.friction_mu)
+        _ranged("plant.friction_mu", self.friction_mu)
 
 
 @dataclass(frozen=True)
@@ -272,6 +292,14 @@ class Config:
                 "plant.roller_ripple needs per-wheel forces: use plant.model=exact or pymunk "
                 "(eq. 23 lumps the wheels into one isotropic damping)"
             )
+        if self.plant.traction and self.plant.model == "paper":
+            raise ConfigError(
+                "plant.traction needs per-wheel forces: use plant.model=exact or pymunk "
+                "(eq. 23 stays as printed)"
+            )
+        if self.plant.traction and self.plant.roller_ripple:
+            raise ConfigError("plant.traction and plant.roller_ripple cannot both be on "
+                              "(slip with a varying rolling radius is not modelled)")
         if self.plant.walls and self.plant.model != "pymunk":
             raise ConfigError("plant.walls needs plant.model=pymunk")
         if self.plant.walls:

@@ -51,9 +51,13 @@ LIMITS: dict[str, Range] = {
     "robot.rollers": Range(4, 60, 1, ""),
     "robot.half_gap_mm": Range(0.0, 5.0, 0.1, "mm"),
     "robot.body_radius": Range(0.05, 0.5, 0.005, "m"),
+    "robot.com_height": Range(0.0, 0.5, 0.001, "m", display=1000.0),
+    "robot.wheel_inertia": Range(0.0, 1e-3, 1e-6, "kg m^2"),
     "motor.alpha": Range(0.01, 100.0, 1e-4, "N/V"),
     "motor.beta": Range(0.01, 1000.0, 1e-3, "kg/s"),
     "motor.u_max": Range(3.0, 48.0, 0.5, "V"),
+    "motor.gear_ratio": Range(1.0, 1000.0, 0.1, ""),
+    "motor.rotor_inertia": Range(0.0, 1e-4, 1e-8, "kg m^2"),
     "controller.position.kp": Range(0.0, 1000.0, 0.5, "V/m"),
     "controller.position.kd": Range(0.0, 50.0, 0.05, "V s/m"),
     "controller.position.limit": Range(0.5, 48.0, 0.1, "V"),
@@ -65,6 +69,7 @@ LIMITS: dict[str, Range] = {
     "plant.camera_noise_pos": Range(0.0, 0.05, 0.1, "m", display=1000.0),
     "plant.camera_noise_heading": Range(0.0, 0.1, 0.1, "rad", display=1.0 / DEG),
     "plant.camera_latency": Range(0, 10, 1, "frames"),
+    "plant.friction_mu": Range(0.01, 1000.0, 0.01, ""),
     "step.duration": Range(0.1, 20.0, 0.1, "s"),
 }
 

@@ -29,12 +29,22 @@ from ._backend import SCALAR, Backend
 from .config import Config
 from .kinematics import drive_directions
 from .runout import hub_height
+from .traction import ROLL, Contacts, TractionTrace
 
 #: Largest h·|rate| per RK4 step: keeps the step error far below a micrometre.
 RK4_STEP_BOUND = 0.2
 #: Largest h·(roller passing rate) per RK4 step with roller ripple on: the ripple is
 #: a fraction of a percent of the force, so a coarser bound resolves it well.
 RIPPLE_STEP_BOUND = 0.5
+
+
+def rippled_force(alpha_u: Any, v: Any, phi: Any, beta: float, wheel: tuple, cos=math.cos):
+    """The wheel force on an effective radius h(φ) and its rotation rate:
+    ``f = k (α U - β k v)``, k = R/h(φ), and ``φ̇ = v / h`` [rad/s] (h in mm)."""
+    R, n, gap = wheel
+    h = hub_height(phi, R, n, gap, cos=cos)  # [mm]
+    k = R / h
+    return k * (alpha_u - beta * k * v), v * 1000.0 / h
 
 
 def damping_matrix(config: Config, model: str | None = None) -> np.ndarray:
@@ -70,6 +80,73 @@ def rk4_steps(config: Config) -> int:
         rate = r.rollers * config.motor.top_speed / (r.wheel_radius_mm / 1000.0)
         steps = max(steps, math.ceil(config.controller.period * rate / RIPPLE_STEP_BOUND))
     return max(1, steps)
+
+
+class _WheelBook:
+    """Per-wheel bookkeeping shared by the traction plants: modes, rim speeds, slip
+    time, the first tipping, and the samples a :class:`sim.traction.TractionTrace` holds."""
+
+    def _book_init(self, config: Config) -> None:
+        self.C = Contacts(config)
+        self.n = self.C.n
+        self.mode = [ROLL] * self.n  # ROLL or ±1 (slipping, sign of w - v)
+        self.w = [0.0] * self.n  # rim speeds [m/s]
+        self.slip_time = [0.0] * self.n
+        self.slipped = [False] * self.n  # in the current control period
+        self.t = 0.0
+        self.tip: tuple[float, int] | None = None
+        self.rows: list[tuple] = []
+
+    def _rim_speeds(self, v, f, aU) -> list[float]:
+        """Rim speeds: v for rolling wheels; the state for slipping ones, or with no
+        rim inertia the algebraic (α U - f) / β."""
+        if self.C.mw > 0:
+            return [v[i] if self.mode[i] == ROLL else self.w[i] for i in range(self.n)]
+        beta = self.C.beta
+        return [v[i] if self.mode[i] == ROLL else (aU[i] - f[i]) / beta for i in range(self.n)]
+
+    def _check_tip(self, loads) -> None:
+        if self.tip is None:
+            for i, load in enumerate(loads):
+                if load < 0:
+                    self.tip = (self.t, i)
+                    return
+
+    def record(self, U: list[float]) -> tuple:
+        """Append this sample's wheel state (rim and contact speed, force, load), with
+        the modes settled for U; returns settle's (a, f, N, g)."""
+        aU = [self.C.alpha * u for u in U]
+        vx, vy, om = self._body_velocity()
+        out = self.C.settle(self.mode, vx, vy, om, aU)
+        f, loads = out[1], out[2]
+        v = self.C.speeds(vx, vy, om)
+        self.rows.append((self._rim_speeds(v, f, aU), v, f, loads,
+                          [m != ROLL for m in self.mode]))
+        return out
+
+    def trace(self) -> TractionTrace:
+        """The recorded samples; row k's slip flag covers [t_k, t_k+1)."""
+        def arr(j, dtype=float):
+            a = np.array([r[j] for r in self.rows], dtype=dtype)
+            a.setflags(write=False)
+            return a
+
+        st = np.array(self.slip_time)
+        st.setflags(write=False)
+        tip_t, tip_i = self.tip if self.tip is not None else (None, None)
+        return TractionTrace(wheel_speed=arr(0), contact_speed=arr(1), force=arr(2),
+                             load=arr(3), slip=arr(4, bool), slip_time=st,
+                             tip_time=tip_t, tip_wheel=tip_i)
+
+    def _period_start(self, U) -> tuple:
+        out = self.record(U)
+        self.slipped = [m != ROLL for m in self.mode]
+        return out
+
+    def _period_end(self) -> None:
+        row = self.rows[-1]
+        self.rows[-1] = row[:4] + ([a or b for a, b in zip(row[4], self.slipped,
+                                                            strict=True)],)
 
 
 class ModelPlant:
@@ -116,18 +193,16 @@ class ModelPlant:
         th, vx, vy, w = s[2], s[3], s[4], s[5]
         c, sn = b.cos(th), b.sin(th)
         if self.ripple:
-            R, n, gap = self.wheel
             fx = fy = ft = 0.0
             dphi = []
             for i in range(self.n):
                 v = self.dx[i] * vx + self.dy[i] * vy + self.L * w
-                h = hub_height(s[6 + i], R, n, gap, cos=b.cos)  # [mm]
-                k = R / h
-                f = k * (self.alpha * U[i] - self.beta * k * v)
+                f, rate = rippled_force(self.alpha * U[i], v, s[6 + i], self.beta, self.wheel,
+                                        cos=b.cos)
                 fx = fx + self.dx[i] * f
                 fy = fy + self.dy[i] * f
                 ft = ft + f
-                dphi.append(v * 1000.0 / h)
+                dphi.append(rate)
             m_inv, j_inv = self.minv
             ax, ay, aw = fx * m_inv, fy * m_inv, ft * self.L * j_inv
         else:
@@ -153,7 +228,7 @@ class ModelPlant:
         self.s = s
 
 
-class PymunkPlant:
+class PymunkPlant(_WheelBook):
     """A pymunk body driven by the wheel forces f_i = α U_i - β v_i at the wheel points.
 
     The rollers are ideal: no force across a wheel. The per-wheel forces are summed
@@ -198,6 +273,9 @@ class PymunkPlant:
         self.G = [[float(v) for v in row] for row in self.alpha * p0.T]
         self.substeps = config.plant.substeps
         self.dt = config.controller.period / self.substeps
+        self.traction = config.plant.traction
+        if self.traction:
+            self._book_init(config)
         self._lib = _chipmunk_lib(self.body, self.space) if fast else None
         if self._lib is not None:  # Chipmunk's C functions on the raw handles
             lib = self._lib
@@ -220,9 +298,17 @@ class PymunkPlant:
     def wheel_angles(self) -> list[float]:
         return list(self.phi)
 
+    def _body_velocity(self) -> tuple[float, float, float]:
+        v, th = self.body.velocity, self.body.angle
+        c, s = math.cos(th), math.sin(th)
+        return c * v.x + s * v.y, -s * v.x + c * v.y, self.body.angular_velocity
+
     def advance(self, U: list[float]) -> None:
         if self.ripple:
             self._advance_ripple(U)
+            return
+        if self.traction:
+            self._advance_traction(U)
             return
         # Without ripple the summed wheel force is affine in the body velocity:
         # (F_bx, F_by, tau) = α P0^T U - β P0^T P0 ν, so no per-wheel loop is needed.
@@ -250,7 +336,7 @@ class PymunkPlant:
         dx, dy, L, n = self.dx, self.dy, self.L, self.n
         aU = [self.alpha * u for u in U]
         beta, cos, sin = self.beta, math.cos, math.sin
-        R, rollers, gap = self.wheel
+        wheel = self.wheel
         phi = self.phi
         for _ in range(self.substeps):
             v = get_v(b)
@@ -262,16 +348,55 @@ class PymunkPlant:
             fx = fy = ft = 0.0
             for i in range(n):
                 v = dx[i] * vbx + dy[i] * vby + L * w
-                h = hub_height(phi[i], R, rollers, gap, cos=cos)
-                k = R / h
-                f = k * (aU[i] - beta * k * v)
-                phi[i] += v * 1000.0 / h * dt
+                f, rate = rippled_force(aU[i], v, phi[i], beta, wheel, cos=cos)
+                phi[i] += rate * dt
                 fx += dx[i] * f
                 fy += dy[i] * f
                 ft += f
             set_f(b, (c * fx - s * fy, s * fx + c * fy))
             set_t(b, L * ft)
             step(sp, dt)
+
+
+    def _advance_traction(self, U: list[float]) -> None:
+        """Each substep: rolling/slipping modes, the body's acceleration of that mode
+        (:class:`sim.traction.Contacts`) as one force and torque, Chipmunk's step, then
+        the slipping rims' exponential (exact for the substep's force)."""
+        C = self.C
+        aU = [C.alpha * u for u in U]
+        self._period_start(U)
+        b, sp, get_v, get_w, get_a, set_f, set_t, step = self._io
+        dt, n, beta = self.dt, self.n, C.beta
+        mode, w = self.mode, self.w
+        m, J = C.mass, C.inertia
+        E = math.exp(-beta * dt / C.mw) if C.mw > 0 else 0.0
+        cos, sin = math.cos, math.sin
+        for _ in range(self.substeps):
+            v = get_v(b)
+            vx, vy = v.x, v.y
+            om = get_w(b)
+            th = get_a(b)
+            c, s = cos(th), sin(th)
+            vbx, vby = c * vx + s * vy, -s * vx + c * vy
+            vi = C.speeds(vbx, vby, om)
+            for i in range(n):
+                # a slipping rim that caught up grips (with no rim inertia, settle decides)
+                if mode[i] == ROLL or C.mw == 0 or mode[i] * (w[i] - vi[i]) <= 0:
+                    mode[i] = ROLL
+                    w[i] = vi[i]
+            a, f, loads, _ = C.settle(mode, vbx, vby, om, aU)
+            self._check_tip(loads)
+            fx, fy = m * a[0], m * a[1]
+            set_f(b, (c * fx - s * fy, s * fx + c * fy))
+            set_t(b, J * a[2])
+            step(sp, dt)
+            for i in range(n):
+                if mode[i] != ROLL:
+                    w[i] = E * w[i] + (1.0 - E) * (aU[i] - f[i]) / beta
+                    self.slip_time[i] += dt
+                    self.slipped[i] = True
+            self.t += dt
+        self._period_end()
 
 
 def _chipmunk_lib(body, space):
@@ -295,8 +420,201 @@ def _chipmunk_lib(body, space):
         return None
 
 
+#: Most mode switches located within one control period before the rest is stepped
+#: without locating (a guard against chatter at a rolling/slipping boundary).
+MAX_EVENTS_PER_PERIOD = 64
+#: A switch is located to within this time [s] ...
+EVENT_TIME_TOL = 1e-7
+#: ... or to within this fraction of mu N (rolling) or mu N / beta (slipping).
+EVENT_TOL = 1e-6
+#: Most trial steps in locating one switch.
+LOCATE_ITERATIONS = 30
+
+
+class TractionPlant(_WheelBook):
+    """The ``exact`` model with wheel loads, Coulomb friction and slip (``plant.traction``).
+
+    State: pose and body-frame velocity as in :class:`ModelPlant`, plus each wheel's rim
+    speed w_i and mode. Within an RK4 step the modes are fixed, so the right-hand side
+    is smooth (the body's acceleration is linear in its velocity per mode, from
+    :meth:`sim.traction.Contacts.accel`); a slipping wheel's rim speed, which obeys
+    ``m_w ẇ = α U - β w - μ σ N`` and does not act back on the body, is advanced
+    exactly by its exponential (first-order hold on N), so its fast time constant
+    m_w/β sets no step size. After each step the switches are located by linear
+    interpolation of the event functions (rolling: ``μ N_i - |f_i|``; slipping:
+    ``σ (w_i - v_i)``), the step is redone up to the first switch, the mode changes
+    (a wheel that grips again gets w_i = v_i), and the period goes on.
+    """
+
+    def __init__(self, config: Config, start: Any = None) -> None:
+        self._book_init(config)
+        self.T = config.controller.period
+        self.steps = rk4_steps(config)
+        self.h = self.T / self.steps
+        x0, y0, t0 = config.step.start if start is None else start
+        self.s = [float(x0), float(y0), float(t0), 0.0, 0.0, 0.0]
+
+    def pose(self) -> tuple[float, float, float]:
+        return self.s[0], self.s[1], self.s[2]
+
+    def _body_velocity(self) -> tuple[float, float, float]:
+        return self.s[3], self.s[4], self.s[5]
+
+    def velocity(self) -> tuple[float, float, float]:
+        c, s = math.cos(self.s[2]), math.sin(self.s[2])
+        vx, vy = self.s[3], self.s[4]
+        return c * vx - s * vy, s * vx + c * vy, self.s[5]
+
+    def wheel_angles(self) -> list[float]:
+        return []
+
+    def _f(self, s, mode, g):
+        th, vx, vy, om = s[2], s[3], s[4], s[5]
+        ax, ay, aw = self.C.accel(self.C.matrices(mode), vx, vy, om, g)
+        c, sn = math.cos(th), math.sin(th)
+        return [c * vx - sn * vy, sn * vx + c * vy, om, ax + om * vy, ay - om * vx, aw], ax, ay
+
+    def _step(self, s, w, dt, mode, aU, g, k1=None):
+        """One RK4 step of the body and the exact exponential of the slipping rims;
+        ``k1``: the derivative at s, if known. Returns (s1, w1, k1 at s1)."""
+        f = self._f
+        k1, ax1, ay1 = k1 or f(s, mode, g)
+        k2, _, _ = f([a + 0.5 * dt * d for a, d in zip(s, k1, strict=True)], mode, g)
+        k3, _, _ = f([a + 0.5 * dt * d for a, d in zip(s, k2, strict=True)], mode, g)
+        k4, ax4, ay4 = f([a + dt * d for a, d in zip(s, k3, strict=True)], mode, g)
+        s1 = [a + (dt / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+              for a, d1, d2, d3, d4 in zip(s, k1, k2, k3, k4, strict=True)]
+        C = self.C
+        v1 = C.speeds(s1[3], s1[4], s1[5])
+        w1 = list(w)
+        if C.mw > 0:
+            lam_dt = C.beta / C.mw * dt
+            E = math.exp(-lam_dt)
+            phi = (1.0 - E) / lam_dt if lam_dt > 0 else 1.0
+        else:
+            E, phi = 0.0, 0.0
+        for i, sg in enumerate(mode):
+            if sg == ROLL:
+                w1[i] = v1[i]
+            else:  # w∞ = (α U - μ σ N) / β at the step's start (stage 1) and end (stage 4)
+                tx, ty = C.T[i]
+                q0 = (aU[i] - C.mu * sg * (C.N0[i] + tx * ax1 + ty * ay1)) / C.beta
+                q1 = (aU[i] - C.mu * sg * (C.N0[i] + tx * ax4 + ty * ay4)) / C.beta
+                w1[i] = E * w[i] + (1.0 - E) * q0 + (q1 - q0) * (1.0 - phi)
+        return s1, w1, f(s1, mode, g)
+
+    def _events(self, s, w, mode, aU, k) -> list[float]:
+        """Event functions per wheel (>= 0 while the mode holds); records tipping.
+        k: the derivative at s (its accelerations give the forces)."""
+        C = self.C
+        vx, vy, om = s[3], s[4], s[5]
+        d, ax, ay = k
+        a = (ax, ay, d[5])
+        f, loads = C.forces(mode, vx, vy, om, aU, a)
+        self._check_tip(loads)
+        g = []
+        for i, sg in enumerate(mode):
+            if sg == ROLL:
+                g.append(C.mu * max(loads[i], 0.0) - abs(f[i]))
+            else:
+                px, py, L = C.P[i]
+                v = px * vx + py * vy + L * om
+                wi = w[i] if C.mw > 0 else (aU[i] - f[i]) / C.beta
+                g.append(sg * (wi - v))
+        self._last_f = f
+        return g
+
+    def _switch(self, i: int) -> None:
+        if self.mode[i] == ROLL:
+            self.mode[i] = 1 if self._last_f[i] > 0 else -1
+        else:
+            self.mode[i] = ROLL
+            self.w[i] = self.C.speeds(self.s[3], self.s[4], self.s[5])[i]
+
+    def advance(self, U: list[float]) -> None:
+        """Hold the wheel voltages U for one control period."""
+        C = self.C
+        aU = [C.alpha * u for u in U]
+        a0 = self._period_start(U)  # settles the modes for U
+        remaining, events = self.T, 0
+        g0 = k0 = None
+        while remaining > 1e-12 * self.T:
+            dt = min(self.h, remaining)
+            mode = tuple(self.mode)
+            if g0 is None:  # at the period's start or after a switch
+                if a0 is None:
+                    a0 = C.settle(self.mode, self.s[3], self.s[4], self.s[5], aU)
+                    mode = tuple(self.mode)
+                drive = a0[3]
+                k0 = self._f(self.s, mode, drive)
+                g0 = self._events(self.s, self.w, mode, aU, k0)
+                a0 = None
+            s1, w1, k1 = self._step(self.s, self.w, dt, mode, aU, drive, k0)
+            g1 = self._events(s1, w1, mode, aU, k1)
+            if events >= MAX_EVENTS_PER_PERIOD or min(g1) >= 0:
+                self._commit(s1, w1, dt, mode)
+                remaining -= dt
+                g0, k0 = g1, k1
+                continue
+            events += 1
+            sub, first, s1, w1, k1 = self._locate(dt, mode, aU, drive, k0, g0, s1, w1, k1, g1)
+            if sub > 0:
+                self._commit(s1, w1, sub, mode)
+                remaining -= sub
+            self._events(self.s, self.w, mode, aU, k1 if sub > 0 else k0)  # forces there
+            self._switch(first)
+            g0 = None
+        self._period_end()
+
+    def _locate(self, dt, mode, aU, drive, k0, g0, s_hi, w_hi, k_hi, g_hi):
+        """The first switch in a step of ``dt`` whose end has an event function below zero.
+
+        Regula falsi on the earliest crossing, bisection for a wheel that switched at the
+        step's start (its event function starts at zero). Returns (time, wheel, state,
+        rim speeds, derivative) at the last instant the modes still hold.
+        """
+        lo, hi = 0.0, dt
+        g_lo = [max(g, 0.0) for g in g0]
+        s_lo, w_lo, k_lo = self.s, self.w, k0
+        for _ in range(LOCATE_ITERATIONS):
+            x = hi
+            for i, gh in enumerate(g_hi):
+                if gh < 0:
+                    gl = g_lo[i]
+                    frac = gl / (gl - gh) if gl > 0 else 0.5
+                    x = min(x, lo + (hi - lo) * min(max(frac, 0.02), 0.98))
+            s_x, w_x, k_x = self._step(self.s, self.w, x, mode, aU, drive, k0)
+            g_x = self._events(s_x, w_x, mode, aU, k_x)
+            if min(g_x) >= 0:
+                lo, g_lo, s_lo, w_lo, k_lo = x, g_x, s_x, w_x, k_x
+                close = all(g_x[i] <= EVENT_TOL * self._scale(i, mode)
+                            for i, gh in enumerate(g_hi) if gh < 0)
+            else:
+                hi, g_hi = x, g_x
+                close = False
+            if close or hi - lo <= EVENT_TIME_TOL:
+                break
+        first = min(range(self.n), key=lambda i: g_hi[i])
+        return lo, first, s_lo, w_lo, k_lo
+
+    def _scale(self, i: int, mode) -> float:
+        """Size of wheel i's event function: a force (rolling) or a speed (slipping)."""
+        C = self.C
+        return C.mu * C.N0[i] if mode[i] == ROLL else C.mu * C.N0[i] / C.beta
+
+    def _commit(self, s1, w1, dt, mode) -> None:
+        self.s, self.w = s1, w1
+        self.t += dt
+        for i, sg in enumerate(mode):
+            if sg != ROLL:
+                self.slip_time[i] += dt
+                self.slipped[i] = True
+
+
 def make_plant(config: Config):
     """The plant ``config.plant.model`` names, at ``config.step.start``, at rest."""
     if config.plant.model == "pymunk":
         return PymunkPlant(config)
+    if config.plant.traction:
+        return TractionPlant(config)
     return ModelPlant(config)

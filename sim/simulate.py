@@ -21,7 +21,8 @@ from .config import Config
 from .controller import PDController
 from .errors import ConfigError
 from .metrics import AXES, AxisMetrics, batch_axis_metrics, pose_metrics
-from .plants import ModelPlant, make_plant
+from .plants import ModelPlant, TractionPlant, make_plant
+from .traction import TractionTrace
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -37,7 +38,9 @@ class SimResult:
     t: (K+1,) control sample times [s]; pose: (K+1, 3) true (x [m], y [m], θ [rad]);
     velocity: (K+1, 3) world (ẋ, ẏ, θ̇); measured: (K+1, 3) what the camera reported;
     u: (K+1, N) wheel voltages [V] computed at each sample (held until the next);
-    metrics: per axis; stable: no axis diverged or kept oscillating.
+    metrics: per axis; stable: no axis diverged or kept oscillating;
+    traction: the wheels' speeds, forces, loads and slip with ``plant.traction`` on
+    (None when it is off).
     """
 
     t: np.ndarray
@@ -49,6 +52,12 @@ class SimResult:
     stable: bool
     config: Config
     open_loop: bool = False
+    traction: TractionTrace | None = None
+
+    @property
+    def slip_summary(self) -> str | None:
+        """``slip: wheel 1 for 0.12 s`` (None with traction off)."""
+        return None if self.traction is None else self.traction.summary()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready values (non-finite numbers become None)."""
@@ -56,13 +65,17 @@ class SimResult:
         def clean(a: np.ndarray) -> list:
             return [[None if not math.isfinite(v) else v for v in row] for row in a.tolist()]
 
-        return {
+        out = {
             "t": self.t.tolist(),
             "pose": clean(self.pose),
             "u": clean(self.u),
             "metrics": {a: m.to_dict() for a, m in self.metrics.items()},
             "stable": self.stable,
         }
+        if self.traction is not None:
+            out["slip"] = self.traction.summary()
+            out["traction"] = self.traction.to_dict(self.t)
+        return out
 
 
 class Camera:
@@ -120,6 +133,10 @@ def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> S
                                   f"{config.motor.u_max:g} V")
     controller = PDController(config) if u0 is None else None
     poses, vels, meas, us = _run(plant, controller, Camera(config, n), n, u0)
+    trace = None
+    if config.plant.traction:
+        plant.record(us[-1])
+        trace = plant.trace()
     pose = np.array(poses)
     p = config.plant
     metrics = pose_metrics(t, pose, config.step.start, config.step.target,
@@ -131,7 +148,7 @@ def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> S
     return SimResult(t=_frozen(t), pose=_frozen(pose), velocity=_frozen(np.array(vels)),
                      measured=_frozen(np.array(meas)), u=_frozen(np.array(us)),
                      metrics=metrics, stable=stable, config=config,
-                     open_loop=u0 is not None)
+                     open_loop=u0 is not None, traction=trace)
 
 
 # --- batch ---------------------------------------------------------------------------
@@ -164,7 +181,9 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     ``gains`` maps keys of :data:`BATCH_KEYS` (e.g. ``"position.kp"``) to arrays of
     shape (B,); ``targets`` is an optional (B, 3) array of set points. Keys left out
     keep the config's value. ``paper`` is honoured; ``pymunk`` runs as ``exact``
-    (pymunk has no batch), which the result's ``model`` says.
+    (pymunk has no batch), which the result's ``model`` says. With ``plant.traction``
+    on, the runs go one at a time through the scalar traction plant (each run's wheel
+    modes switch at their own times) and ``model`` is ``exact+traction``.
     """
     gains = dict(gains or {})
     for key in gains:
@@ -191,12 +210,25 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     start = tuple(np.full(B, v) for v in config.step.start)
     n = config.samples + 1
     t = np.arange(n) * config.controller.period
-    plant = ModelPlant(config, backend, start=start, model=model)
-    controller = PDController(config, backend, gains=arrays, target=tgt)
-    poses, _, _, us = _run(plant, controller, Camera(config, n), n)
-    pose = np.stack([np.stack(p, axis=-1) for p in poses], axis=1)  # (B, n, 3)
-    u = np.stack([np.broadcast_to(np.stack(np.broadcast_arrays(*x), axis=-1),
-                                  (B, len(x))) for x in us], axis=1)
+    if config.plant.traction and model == "exact":
+        model = "exact+traction"
+        pose_l, u_l = [], []
+        for k in range(B):
+            one = {key: float(v[k]) for key, v in arrays.items()}
+            tk = None if tgt is None else tuple(float(c[k]) for c in tgt)
+            poses, _, _, us = _run(TractionPlant(config), PDController(config, gains=one,
+                                                                        target=tk),
+                                   Camera(config, n), n)
+            pose_l.append(poses)
+            u_l.append(us)
+        pose, u = np.array(pose_l, dtype=float), np.array(u_l, dtype=float)
+    else:
+        plant = ModelPlant(config, backend, start=start, model=model)
+        controller = PDController(config, backend, gains=arrays, target=tgt)
+        poses, _, _, us = _run(plant, controller, Camera(config, n), n)
+        pose = np.stack([np.stack(p, axis=-1) for p in poses], axis=1)  # (B, n, 3)
+        u = np.stack([np.broadcast_to(np.stack(np.broadcast_arrays(*x), axis=-1),
+                                      (B, len(x))) for x in us], axis=1)
     p = config.plant
     noises = (p.camera_noise_pos, p.camera_noise_pos, p.camera_noise_heading)
     target_cols = tgt if tgt is not None else config.step.target
