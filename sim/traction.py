@@ -333,7 +333,6 @@ class TractionTrace:
     def intervals(self, t: np.ndarray) -> list[list[tuple[float, float]]]:
         """Per wheel, the [start, end) sample intervals in which it slipped [s]."""
         out = []
-        period = float(t[1] - t[0]) if len(t) > 1 else 0.0
         for i in range(self.slip.shape[1]):
             spans, start = [], None
             for k, s in enumerate(self.slip[:, i]):
@@ -342,8 +341,8 @@ class TractionTrace:
                 elif not s and start is not None:
                     spans.append((start, float(t[k])))
                     start = None
-            if start is not None:
-                spans.append((start, float(t[-1]) + period))
+            if start is not None and start < float(t[-1]):
+                spans.append((start, float(t[-1])))
             out.append(spans)
         return out
 

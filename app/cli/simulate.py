@@ -32,9 +32,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     elif args.voltages is not None:
         raise OmnitunerError("--voltages only applies with --open-loop")
     result = simulate(config, voltages)
+    loads = floor = None
+    if config.plant.traction:
+        from sim.traction import floor_acceleration, wheel_loads
+
+        loads, floor = wheel_loads(config), floor_acceleration(config)
     if args.json:
         out = result.to_dict()
         out["model"] = config.plant.model
+        if loads is not None:
+            out["wheel_loads"] = [float(v) for v in loads.static]
+            out["floor_accel"] = {"direction_deg": floor.direction_deg.tolist(),
+                                  "accel": floor.accel.tolist()}
         print(common.dump(out))
         return 0
     p = result.pose[-1]
@@ -44,6 +53,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(f"start  {common.pose_text(config.step.start)}")
     print(f"target {common.pose_text(config.step.target)}")
     print(f"final  {common.pose_text(p)}")
+    if loads is not None:
+        print(f"traction mu {config.plant.friction_mu:g}: wheel loads {loads.text()}; "
+              f"{floor.text()}")
+        print(result.slip_summary)
     if not args.open_loop:
         print(f"{'axis':6} {'rise':>8} {'settle':>8} {'overshoot':>10} {'peak':>9} "
               f"{'ss error':>10} {'coupling':>9}  status")
