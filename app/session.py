@@ -322,6 +322,7 @@ class TuningSession:
             _update_plot(self.voltage_plot, voltage_plot(result))
             _update_plot(self.runout_plot, runout_plot(result.config.robot))
             self.runout_note.content = self._runout_text(result.config)
+            self.robot.show_floor(result.config)
             self.scene.show(result, ref)
         if rerun_side:
             self.tune.on_result(result)

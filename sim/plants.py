@@ -451,6 +451,7 @@ class TractionPlant(_WheelBook):
         self.T = config.controller.period
         self.steps = rk4_steps(config)
         self.h = self.T / self.steps
+        self._decay: tuple[float, float] | None = None
         x0, y0, t0 = config.step.start if start is None else start
         self.s = [float(x0), float(y0), float(t0), 0.0, 0.0, 0.0]
 
@@ -487,12 +488,7 @@ class TractionPlant(_WheelBook):
         C = self.C
         v1 = C.speeds(s1[3], s1[4], s1[5])
         w1 = list(w)
-        if C.mw > 0:
-            lam_dt = C.beta / C.mw * dt
-            E = math.exp(-lam_dt)
-            phi = (1.0 - E) / lam_dt if lam_dt > 0 else 1.0
-        else:
-            E, phi = 0.0, 0.0
+        E, phi = self._rim_decay(dt)
         for i, sg in enumerate(mode):
             if sg == ROLL:
                 w1[i] = v1[i]
@@ -502,6 +498,21 @@ class TractionPlant(_WheelBook):
                 q1 = (aU[i] - C.mu * sg * (C.N0[i] + tx * ax4 + ty * ay4)) / C.beta
                 w1[i] = E * w[i] + (1.0 - E) * q0 + (q1 - q0) * (1.0 - phi)
         return s1, w1, f(s1, mode, g)
+
+    def _rim_decay(self, dt: float) -> tuple[float, float]:
+        """(e^{-λ dt}, (1 - e^{-λ dt}) / (λ dt)) with λ = β / m_w (both 0 without rim mass)."""
+        if dt == self.h and self._decay is not None:
+            return self._decay
+        C = self.C
+        if C.mw > 0:
+            lam_dt = C.beta / C.mw * dt
+            E = math.exp(-lam_dt)
+            out = (E, (1.0 - E) / lam_dt if lam_dt > 0 else 1.0)
+        else:
+            out = (0.0, 0.0)
+        if dt == self.h:
+            self._decay = out
+        return out
 
     def _events(self, s, w, mode, aU, k) -> list[float]:
         """Event functions per wheel (>= 0 while the mode holds); records tipping.

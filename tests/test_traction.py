@@ -341,3 +341,18 @@ def test_direction_sweep_with_traction_is_slower_where_the_floor_is_weak():
     assert np.all(np.isfinite(slip.rise_time))
     assert np.all(slip.rise_time >= grip.rise_time - 1e-9)
     assert np.nanmax(slip.rise_time - grip.rise_time) > 0.05
+
+
+def test_tuning_runs_on_the_traction_plant():
+    from sim.tuning import Specs, tune
+
+    base = cfg("plant.model=exact")
+    free, grip = tune(base, Specs()), tune(traction("plant.friction_mu=0.6"), Specs())
+    same = [(a, b) for a, b in zip(free.trials, grip.trials, strict=False)
+            if (a.loop, a.kp, a.kd) == (b.loop, b.kp, b.kd)
+            and a.metrics["rise_time"] is not None and b.metrics["rise_time"] is not None]
+    fast = [(a, b) for a, b in same if a.metrics["rise_time"] < 0.6]
+    assert fast
+    for a, b in fast:  # where the gains ask for more than the floor gives, it is slower
+        assert b.metrics["rise_time"] > a.metrics["rise_time"]
+    assert grip.gains != free.gains

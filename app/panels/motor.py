@@ -12,6 +12,8 @@ from sim.config import (
 
 from ._widgets import hook
 
+G_CM2 = 1e-7  # [kg m^2] per g cm^2
+
 
 class MotorPanel:
     def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
@@ -26,21 +28,29 @@ class MotorPanel:
                                          max=2000.0, step=0.1)
                 self.ra = gui.add_number("Armature resistance [Ω]", 4.3, min=0.01, max=1000.0,
                                          step=0.01)
+                self.rotor = gui.add_number("Rotor inertia [g·cm²]", 3.8, min=0.0, max=1000.0,
+                                            step=0.1, hint="seen at the rim as G² J / r² "
+                                            "(used with traction on)")
                 self.apply = gui.add_button("Use these motor values",
                                             hint="α = G k/(R_a r), β = G² k²/(R_a r²), "
                                             "r the wheel radius")
         self.handles = [self.alpha, self.beta, self.u_max]
         hook(self.handles, on_change)
         self.wheel_radius_mm: Callable[[], float] = lambda: 30.0
+        self._rim = (14.0, 3.8e-7)  # (gear ratio, rotor inertia [kg m^2]) in use
 
     def from_catalogue(self) -> MotorConfig:
         return MotorConfig.from_catalogue(float(self.gear.value), float(self.kt.value) / 1000.0,
                                           float(self.ra.value), self.wheel_radius_mm(),
-                                          float(self.u_max.value))
+                                          float(self.u_max.value),
+                                          rotor_inertia=float(self.rotor.value) * G_CM2)
 
     def value(self) -> MotorConfig:
+        gear, rotor = self._rim
         return MotorConfig(float(self.alpha.value), float(self.beta.value),
-                           float(self.u_max.value))
+                           float(self.u_max.value), gear_ratio=gear, rotor_inertia=rotor)
 
     def show(self, m: MotorConfig) -> None:
         self.alpha.value, self.beta.value, self.u_max.value = m.alpha, m.beta, m.u_max
+        self._rim = (m.gear_ratio, m.rotor_inertia)
+        self.gear.value, self.rotor.value = m.gear_ratio, m.rotor_inertia / G_CM2

@@ -11,6 +11,7 @@ from sim.config import (
     MODELS,
     PlantConfig,
 )
+from sim.limits import limit
 
 from ._widgets import hook
 
@@ -34,8 +35,16 @@ class PlantPanel:
                                            hint="each wheel rolls on its hub height, which "
                                            "dips between rollers")
             self.seed = gui.add_number("Noise seed", 0, min=0, max=2**31 - 1, step=1)
+            self.traction = gui.add_checkbox(
+                "Traction (loads, friction, slip)", False,
+                hint="wheel loads from the layout, Coulomb friction mu N along each wheel; "
+                "a wheel that asks for more slips (exact and pymunk)")
+            mu = limit("plant.friction_mu")
+            self.mu = gui.add_number("Friction μ", 0.6, min=mu.lo, max=mu.hi, step=mu.step,
+                                     hint="roller on floor: about 0.6 rubber on carpet, "
+                                     "0.3 on a smooth hall floor")
         self.handles = [self.model, self.substeps, self.noise, self.noise_h, self.latency,
-                        self.ripple, self.seed]
+                        self.ripple, self.seed, self.traction, self.mu]
         hook(self.handles, on_change)
         self._walls = (False, 2.0, 1.5)
 
@@ -46,7 +55,9 @@ class PlantPanel:
                            camera_noise_heading=math.radians(float(self.noise_h.value)),
                            camera_latency=int(round(self.latency.value)),
                            roller_ripple=bool(self.ripple.value), seed=int(self.seed.value),
-                           walls=walls, field_half_x=hx, field_half_y=hy)
+                           walls=walls, field_half_x=hx, field_half_y=hy,
+                           traction=bool(self.traction.value),
+                           friction_mu=float(self.mu.value))
 
     def show(self, p: PlantConfig) -> None:
         self._walls = (p.walls, p.field_half_x, p.field_half_y)
@@ -57,3 +68,5 @@ class PlantPanel:
         self.latency.value = p.camera_latency
         self.ripple.value = p.roller_ripple
         self.seed.value = p.seed
+        self.traction.value = p.traction
+        self.mu.value = p.friction_mu

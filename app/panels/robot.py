@@ -9,13 +9,18 @@ import viser
 from sim.config import (
     MAX_WHEELS,
     MIN_WHEELS,
+    Config,
     RobotConfig,
 )
+from sim.limits import limit
+from sim.traction import GRAVITY, floor_acceleration, wheel_loads
 
 from ._widgets import hook
 
 #: Angles the wheel sliders beyond the third start at; any prefix is a usable layout.
 EXTRA_WHEEL_ANGLES = (0.0, 110.0, -110.0, 180.0, 55.0, -55.0)
+#: Body-frame directions the Robot panel gives the floor's acceleration limit for [deg].
+FLOOR_DIRECTIONS = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 
 
 
@@ -39,10 +44,18 @@ class RobotPanel:
                                           initial_value=22)
             self.half_gap = gui.add_slider("Half gap c [mm]", min=0.0, max=5.0, step=0.1,
                                            initial_value=2.0)
+            h = limit("robot.com_height")
+            self.com_height = gui.add_number("CoM height [mm]", 0.0, min=h.lo * h.display,
+                                             max=h.hi * h.display, step=h.step * h.display,
+                                             hint="centre of mass above the floor: "
+                                             "accelerating shifts load between the wheels "
+                                             "(0 = off)")
+            self.floor = gui.add_markdown(self.floor_text(None))
         self.count.on_update(lambda _e: self._show_count())
         self._body_radius = 0.09
+        self._wheel_inertia = 1.8e-5
         self.handles = [self.count, *self.angles, self.L, self.mass, self.inertia, self.radius,
-                        self.rollers, self.half_gap]
+                        self.rollers, self.half_gap, self.com_height]
         hook(self.handles, on_change)
 
     def _show_count(self) -> None:
@@ -56,7 +69,9 @@ class RobotPanel:
             wheel_angles_deg=tuple(float(s.value) for s in self.angles[:n]),
             L=float(self.L.value), mass=float(self.mass.value), inertia=float(self.inertia.value),
             wheel_radius_mm=float(self.radius.value), rollers=int(round(self.rollers.value)),
-            half_gap_mm=float(self.half_gap.value), body_radius=self._body_radius)
+            half_gap_mm=float(self.half_gap.value), body_radius=self._body_radius,
+            com_height=float(self.com_height.value) / 1000.0,
+            wheel_inertia=self._wheel_inertia)
 
     def show(self, r: RobotConfig) -> None:
         self._body_radius = r.body_radius
@@ -68,3 +83,27 @@ class RobotPanel:
         self.radius.value = r.wheel_radius_mm
         self.rollers.value = r.rollers
         self.half_gap.value = r.half_gap_mm
+        self.com_height.value = r.com_height * 1000.0
+        self._wheel_inertia = r.wheel_inertia
+
+    @staticmethod
+    def floor_text(config: Config | None) -> str:
+        """Wheel loads of the layout and the largest floor acceleration per direction."""
+        if config is None:
+            return "Wheel loads: –"
+        loads = wheel_loads(config)
+        if loads.tips:
+            return (f"Wheel loads **{loads.text()}**: the centre of mass lies outside the "
+                    "wheels, the robot tips.")
+        lim = floor_acceleration(config, FLOOR_DIRECTIONS)
+        per = ", ".join(f"{d:g}° {a:.1f}" for d, a in zip(lim.direction_deg, lim.accel,
+                                                          strict=True))
+        wd, wa = lim.weakest()
+        return (f"Wheel loads **{loads.text()}** (at rest). Largest acceleration the floor "
+                f"allows (μ = {lim.mu:g}, body frame, m/s²): {per}; weakest {wa:.2f} at "
+                f"{wd:g}°, μg = {lim.mu * GRAVITY:.2f}.")
+
+    def show_floor(self, config: Config) -> None:
+        text = self.floor_text(config)
+        if self.floor.content != text:
+            self.floor.content = text

@@ -79,7 +79,12 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
 
 
 def voltage_plot(result: SimResult) -> PlotData:
-    """Wheel voltages with the ±supply limits."""
+    """Wheel voltages with the ±supply limits and, with traction on, a marker on each
+    wheel's trace at every sample where it slips (hidden when it never does).
+
+    The markers are the voltage curve drawn as points only at the slipping samples
+    (``points.filter``), so no series holds NaN.
+    """
     t = result.t
     u_max = result.config.motor.u_max
     n = result.u.shape[1]
@@ -92,6 +97,15 @@ def voltage_plot(result: SimResult) -> PlotData:
     series += [uplot.Series(label="+supply", stroke=SETPOINT, width=1, dash=(6, 4)),
                uplot.Series(label="-supply", stroke=SETPOINT, width=1, dash=(6, 4))]
     data += [np.full_like(t, u_max), np.full_like(t, -u_max)]
+    if result.traction is not None:
+        for i in range(n):
+            idx = tuple(int(k) for k in np.nonzero(result.traction.slip[:, i])[0])
+            color = WHEEL_COLORS[i % 6]
+            series.append({"label": f"wheel {i + 1} slips", "stroke": color, "width": 0,
+                           "show": bool(idx),
+                           "points": {"show": True, "size": 7, "fill": color,
+                                      "stroke": color, "filter": idx}})
+            data.append(result.u[:, i])
     return PlotData(tuple(data), tuple(series))
 
 

@@ -71,7 +71,17 @@ def metrics_table(result: SimResult, reference: SimResult | None = None) -> str:
                     f'<td data-metric="{axis}.status">{html.escape(m.status)}</td></tr>')
     return (f'{_STYLE}<div style="overflow-x:auto"><table class="ot-metrics" id="ot-metrics">'
             f"<thead><tr><th>axis</th>{head}<th>status</th></tr></thead>"
-            f"<tbody>{''.join(rows)}</tbody></table></div>")
+            f"<tbody>{''.join(rows)}</tbody></table></div>{slip_line(result)}")
+
+
+def slip_line(result: SimResult) -> str:
+    """With traction on: ``slip: wheel 1 for 0.12 s`` under the table (empty when off).
+    ``data-slip-time`` holds each wheel's slip time [s], comma-separated."""
+    if result.traction is None:
+        return ""
+    times = ",".join(repr(float(v)) for v in result.traction.slip_time)
+    return (f'<div class="ot-slip" id="ot-slip" data-slip-time="{times}" '
+            f'style="font-size:0.8em;padding:2px 3px">{html.escape(result.slip_summary)}</div>')
 
 
 MODEL_NOTES = {
