@@ -190,6 +190,10 @@ class ControllerConfig:
     rate_hz: float = 50.0  # [Hz] sampling rate (the overhead camera)
     mapping: str = "projection"  # "projection" (the paper's W-blocks), "decoupled", "compensated"
     derivative: str = "measurement"  # derivative on the "measurement" or the "error"
+    #: Path tracking: add the path's velocity feed-forward U_ff = (β/α) P̂(θ) ṙ, the
+    #: voltages that hold the reference velocity ṙ against the back-EMF [off/on].
+    #: A step's set point does not move (ṙ = 0), so it changes nothing on a step.
+    feedforward: bool = False
 
     def __post_init__(self) -> None:
         for loop in ("position", "heading"):
@@ -201,6 +205,9 @@ class ControllerConfig:
         _ranged("controller.rate_hz", self.rate_hz)
         _choice("controller.mapping", self.mapping, MAPPINGS)
         _choice("controller.derivative", self.derivative, DERIVATIVES)
+        if not isinstance(self.feedforward, bool):
+            raise ConfigError(f"controller.feedforward must be on or off "
+                              f"(got {self.feedforward!r})")
 
     @property
     def period(self) -> float:

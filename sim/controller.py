@@ -11,6 +11,9 @@ At each sample k, from the camera's measurement z_k = (x, y, θ):
   U = B⁺ [(N/2) F; N L W_θ], or ``compensated``: decoupled plus
   ``C ν̂`` that cancels the asymmetric part of the back-EMF damping
   (:func:`sim.kinematics.damping_compensation`), ν̂ the camera's body velocity;
+* optionally (``controller.feedforward``, for a moving set point) the path's velocity
+  feed-forward ``U_ff = (β/α) P̂(θ) ṙ``: the voltages whose force α U_ff cancels the
+  back-EMF β v of the wheel speeds v = P̂(θ) ṙ (eq. 17) of the reference velocity ṙ;
 * U clipped to ±u_max (duty cycle times supply).
 
 Before the step the set point is the start pose, so on the error the first
@@ -25,7 +28,7 @@ from typing import Any
 
 from ._backend import SCALAR, Backend, clip, wrap
 from .config import Config
-from .kinematics import damping_compensation, mapping_matrix
+from .kinematics import damping_compensation, mapping_matrix, p_hat
 
 
 class PDController:
@@ -52,14 +55,24 @@ class PDController:
             C = damping_compensation(config.robot.wheel_angles_deg, config.robot.L,
                                      m.beta / m.alpha)
             self.C = [[float(v) for v in row] for row in C]
+        self.FF = None
+        if c.feedforward:  # rows of (β/α) P̂(0): body velocity -> holding voltages
+            m = config.motor
+            P0 = p_hat(config.robot.wheel_angles_deg, config.robot.L)
+            self.FF = [[m.beta / m.alpha * float(v) for v in row] for row in P0]
         self.prev_z: tuple[Any, Any, Any] | None = None
         self.u_max = config.motor.u_max
         self.start = config.step.start
         self.target = config.step.target if target is None else target
         self.prev: tuple[Any, Any, Any] | None = None
 
-    def step(self, z: tuple[Any, Any, Any]) -> list[Any]:
-        """Wheel voltages U [V] for measurement z = (x [m], y [m], θ [rad])."""
+    def step(self, z: tuple[Any, Any, Any],
+             ref_velocity: tuple[Any, Any, Any] | None = None) -> list[Any]:
+        """Wheel voltages U [V] for measurement z = (x [m], y [m], θ [rad]).
+
+        ``ref_velocity`` is the set point's world velocity ṙ (ẋ [m/s], ẏ [m/s],
+        θ̇ [rad/s]) over the coming period, used by the feed-forward when it is on.
+        """
         b = self.b
         zx, zy, zt = z
         tx, ty, tt = self.target
@@ -94,5 +107,10 @@ class PDController:
             u = [ui + ci[0] * vbx + ci[1] * vby + ci[2] * wb for ui, ci in zip(u, self.C,
                                                                               strict=True)]
             self.prev_z = z
+        if self.FF is not None and ref_velocity is not None:
+            rx, ry, rt = ref_velocity
+            rbx, rby = c * rx + s * ry, -s * rx + c * ry  # ṙ in the body frame
+            u = [ui + f[0] * rbx + f[1] * rby + f[2] * rt for ui, f in zip(u, self.FF,
+                                                                           strict=True)]
         u_max = self.u_max
         return [clip(b, ui, -u_max, u_max) for ui in u]
