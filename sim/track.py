@@ -32,19 +32,20 @@ from ._backend import SCALAR
 from .config import Config
 from .controller import PDController
 from .errors import OmnitunerError
+from .limits import POSE_LIMITS
 from .plants import make_plant
 
 BUILTIN_PATHS = ("circle", "square", "figure8")
 #: Largest path file read [bytes] and most waypoints.
 MAX_PATH_BYTES = 5_000_000
 MAX_WAYPOINTS = 100_000
-#: Largest coordinate a waypoint may have [m or rad] (as the step's poses).
-MAX_COORD = 100.0
 #: Points per lap of a built-in path (the square's corners fall on them).
 BUILTIN_POINTS_PER_LAP = 400
 #: A wheel voltage this close to ±u_max [V] counts as saturated.
 SATURATION_EPS = 1e-9
 HEADER = ("t", "x", "y", "theta")
+MAX_SIZE = 10.0  # [m] largest extent of a built-in path
+MAX_PERIOD = 600.0  # [s] longest lap of a built-in path
 
 
 class PathError(OmnitunerError):
@@ -80,8 +81,13 @@ class Path:
             raise PathError(f"{self.name}: each waypoint needs t, x, y, theta")
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
             raise PathError(f"{self.name}: waypoints must be finite numbers")
-        if np.any(np.abs(p) > MAX_COORD):
-            raise PathError(f"{self.name}: waypoint coordinates must be within ±{MAX_COORD:g}")
+        for j, (axis, rng) in enumerate(zip(("x", "y", "theta"), POSE_LIMITS, strict=True)):
+            outside = np.flatnonzero((p[:, j] < rng.lo) | (p[:, j] > rng.hi))
+            if len(outside):
+                i = int(outside[0])
+                raise PathError(f"{self.name}: waypoint {i + 1} has {axis} = {p[i, j]:g}, "
+                                f"outside {rng.lo:g} .. {rng.hi:g} {rng.unit} (the step's "
+                                f"range)")
         bad = np.flatnonzero(np.diff(t) <= 0)
         if len(bad):
             i = int(bad[0]) + 1
@@ -167,7 +173,7 @@ def builtin_path(kind: str, size: float, period: float, config: Config) -> Path:
     if kind not in BUILTIN_PATHS:
         raise PathError(f"--path must be one of {', '.join(BUILTIN_PATHS)} or a CSV file "
                         f"(got {kind!r})")
-    for label, v, hi in (("--size", size, 50.0), ("--period", period, 600.0)):
+    for label, v, hi in (("--size", size, MAX_SIZE), ("--period", period, MAX_PERIOD)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= hi):
             raise PathError(f"{label} must be a number > 0 and at most {hi:g} (got {v!r})")
     laps = math.ceil(config.step.duration / period) + 1

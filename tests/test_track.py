@@ -185,7 +185,7 @@ def test_builtin_paths_start_at_the_start_and_close_each_lap(kind):
     ("0,0,0,0\n1,0.1,0,0\n1,0.2,0,0\n", "waypoint times must increase"),
     ("t,x,y,theta\n", "no waypoints"),
     ("0,0,0,nan\n", "finite"),
-    ("0,0,0,0\n1,500,0,0\n", "within ±100"),
+    ("0,0,0,0\n1,500,0,0\n", "waypoint 2 has x = 500, outside -10 .. 10 m"),
     (b"\xff\xfe0,0", "not UTF-8"),
 ])
 def test_bad_path_file_is_one_line_exit_2(tmp_path, capsys, content, message):
