@@ -167,11 +167,12 @@ def pole_damping(poles: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarr
     return zeta, wn
 
 
-def position_margins(config: Config) -> tuple[float, float, float, float]:
-    """(gm, pm [deg], w_gc, w_pc) of the world-x position loop, the others closed.
+def position_loop(config: Config):
+    """L(z) = K(z) P_x(z), the world-x position loop broken at the controller output
+    (the world-x component of F), as a python-control discrete transfer function.
 
-    The loop is broken at the world-x component of F: L(z) = K(z) P_x(z), K the PD
-    (kp + kd (1 - z⁻¹)/T), P_x from F_x to the camera's x with every other loop closed.
+    K is the PD (kp + kd (1 - z⁻¹)/T), P_x the plant from F_x to the camera's x with
+    every other loop (world y, heading) closed; no limiters.
     """
     import control
 
@@ -195,7 +196,36 @@ def position_margins(config: Config) -> tuple[float, float, float, float]:
     T = c.period
     plant = control.ss(A, B, C, 0, T)
     pd = control.tf([c.position.kp + c.position.kd / T, -c.position.kd / T], [1, 0], T)
-    loop = pd * control.ss2tf(plant)
+    return pd * control.ss2tf(plant)
+
+
+#: Points of the loop's frequency grid, log-spaced over FREQ_DECADES up to Nyquist.
+FREQ_POINTS = 600
+FREQ_DECADES = 3.0
+
+
+def frequency_grid(config: Config, n: int = FREQ_POINTS) -> np.ndarray:
+    """ω [rad/s]: n log-spaced points from Nyquist / 10^FREQ_DECADES up to π / T."""
+    w_nyquist = math.pi * config.controller.rate_hz
+    return np.logspace(math.log10(w_nyquist) - FREQ_DECADES, math.log10(w_nyquist), n)
+
+
+def loop_frequency_response(config: Config, omega: np.ndarray | None = None):
+    """python-control's frequency response (an FRD) of :func:`position_loop` on
+    ``omega`` [rad/s] (default :func:`frequency_grid`): the one the Bode and Nyquist
+    views draw and the margins can be read from."""
+    import control
+
+    omega = frequency_grid(config) if omega is None else np.asarray(omega, dtype=float)
+    return control.frequency_response(position_loop(config), omega)
+
+
+def position_margins(config: Config) -> tuple[float, float, float, float]:
+    """(gm, pm [deg], w_gc, w_pc) of the world-x position loop, the others closed
+    (:func:`position_loop`)."""
+    import control
+
+    loop = position_loop(config)
     with warnings.catch_warnings():  # control warns when it falls back to its FRD method
         warnings.simplefilter("ignore")
         gm, pm, wpc, wgc = control.margin(loop)

@@ -1,0 +1,197 @@
+"""Frequency views of the sampled position loop: Bode, Nyquist and root locus in Kp.
+
+All three are about the loop of :func:`sim.linear.position_loop`: the world-x position
+loop broken at the controller output (the world-x component of F), ``L(z) = K(z) P_x(z)``
+with the other loops closed, linearized at the target and sampled like the controller.
+
+* Bode: ``|L(e^{jωT})|`` [dB] and its phase [deg] against ω [rad/s] on a log grid up to
+  the Nyquist frequency π / T, from python-control's frequency response of the sampled
+  loop (:func:`sim.linear.loop_frequency_response`), with the gain and phase crossovers
+  and the margins python-control reads from that same response.
+* Nyquist: the same response in the complex plane (ω from the grid's low end to π / T;
+  negative frequencies are its mirror image), with the critical point -1.
+* Root locus: the sampled closed loop's poles (z-plane) as the loop's Kp runs from 0 to
+  the stability map's edge with Kd and the other loop's gains fixed, one batched
+  eigenvalue call on ``A_cl = A_0 + kp A_kp + kd A_kd`` (:func:`sim.linear.loop_parts`).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Config
+from .linear import MAP_RANGE, frequency_grid, loop_frequency_response, loop_parts
+
+#: Kp values of the root locus.
+LOCUS_POINTS = 200
+
+
+def _frozen(a, dtype=float) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+def _num(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) and v > 0 else None
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Margins of the position loop; None where the curve never crosses."""
+
+    gain_margin_db: float | None  # [dB] at the phase crossover
+    phase_margin_deg: float | None  # [deg] at the gain crossover
+    gain_crossover: float | None  # [rad/s] where |L| = 1 (0 dB)
+    phase_crossover: float | None  # [rad/s] where arg L = -180°
+
+    def to_dict(self) -> dict:
+        return {"gain_margin_db": self.gain_margin_db, "phase_margin_deg": self.phase_margin_deg,
+                "gain_crossover_rad_s": self.gain_crossover,
+                "phase_crossover_rad_s": self.phase_crossover}
+
+
+@dataclass(frozen=True)
+class Bode:
+    """omega (n,) [rad/s], up to ``nyquist`` = π/T; magnitude_db (n,); phase_deg (n,)
+    unwrapped from the low end; margins of the same response."""
+
+    omega: np.ndarray
+    magnitude_db: np.ndarray
+    phase_deg: np.ndarray
+    margins: LoopMargins
+    nyquist: float
+
+    def to_dict(self) -> dict:
+        return {"omega": self.omega.tolist(), "magnitude_db": self.magnitude_db.tolist(),
+                "phase_deg": self.phase_deg.tolist(), "margins": self.margins.to_dict(),
+                "nyquist_rad_s": self.nyquist}
+
+
+@dataclass(frozen=True)
+class Nyquist:
+    """L(e^{jωT}) for ω in ``omega`` (n,): real (n,), imag (n,); margins as in Bode."""
+
+    omega: np.ndarray
+    real: np.ndarray
+    imag: np.ndarray
+    margins: LoopMargins
+
+    def to_dict(self) -> dict:
+        return {"omega": self.omega.tolist(), "real": self.real.tolist(),
+                "imag": self.imag.tolist(), "margins": self.margins.to_dict()}
+
+
+@dataclass(frozen=True)
+class RootLocus:
+    """poles (n_kp, m) complex z-plane poles at each kp (n_kp,), Kd fixed at ``kd``;
+    current: the poles at the config's own Kp (``current_kp``). Each row is sorted by
+    |z|, largest first (a row's order is not a pole's identity along the locus)."""
+
+    loop: str
+    kp: np.ndarray
+    kd: float
+    poles: np.ndarray
+    current_kp: float
+    current: np.ndarray
+
+    def to_dict(self) -> dict:
+        def pairs(p):
+            return [[float(z.real), float(z.imag)] for z in p]
+
+        return {"loop": self.loop, "kp": self.kp.tolist(), "kd": self.kd,
+                "poles": [pairs(row) for row in self.poles],
+                "current_kp": self.current_kp, "current": pairs(self.current)}
+
+    def stable_kp(self) -> tuple[float, float] | None:
+        """(lowest, highest) Kp of the locus with every pole inside the unit circle."""
+        ok = np.all(np.abs(self.poles) < 1.0, axis=1)
+        if not ok.any():
+            return None
+        return float(self.kp[ok].min()), float(self.kp[ok].max())
+
+
+@dataclass(frozen=True)
+class FrequencyViews:
+    bode: Bode
+    nyquist: Nyquist
+    locus: RootLocus
+
+
+def margins_of(response) -> LoopMargins:
+    """The margins python-control reads from a frequency response (an FRD)."""
+    import control
+
+    with warnings.catch_warnings():  # control warns when it interpolates an FRD
+        warnings.simplefilter("ignore")
+        gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(response)
+    gm_db = 20.0 * math.log10(gm) if math.isfinite(gm) and gm > 0 else None
+    return LoopMargins(gain_margin_db=gm_db,
+                       phase_margin_deg=float(pm) if math.isfinite(pm) else None,
+                       gain_crossover=_num(wgc), phase_crossover=_num(wpc))
+
+
+def _response(config: Config):
+    omega = frequency_grid(config)
+    with warnings.catch_warnings():  # the grid's end sits on Nyquist to round-off
+        warnings.simplefilter("ignore")
+        fr = loop_frequency_response(config, omega)
+    H = np.asarray(fr.complex, dtype=complex).reshape(-1)
+    return fr, np.asarray(fr.omega, dtype=float), H
+
+
+def bode_from(config: Config, fr, omega: np.ndarray, H: np.ndarray,
+              margins: LoopMargins | None = None) -> Bode:
+    with np.errstate(divide="ignore"):
+        mag = 20.0 * np.log10(np.abs(H))
+    phase = np.degrees(np.unwrap(np.angle(H)))
+    return Bode(omega=_frozen(omega), magnitude_db=_frozen(mag), phase_deg=_frozen(phase),
+                margins=margins or margins_of(fr), nyquist=math.pi * config.controller.rate_hz)
+
+
+def bode(config: Config) -> Bode:
+    """The Bode data of the position loop (module docstring)."""
+    fr, omega, H = _response(config)
+    return bode_from(config, fr, omega, H)
+
+
+def nyquist(config: Config) -> Nyquist:
+    """The Nyquist curve of the position loop (module docstring)."""
+    fr, omega, H = _response(config)
+    return Nyquist(_frozen(omega), _frozen(H.real), _frozen(H.imag), margins_of(fr))
+
+
+def root_locus(config: Config, loop: str = "position", kp_max: float | None = None,
+               n: int = LOCUS_POINTS) -> RootLocus:
+    """Closed-loop poles as ``loop``'s Kp runs over [0, kp_max] with its Kd fixed."""
+    if loop not in ("position", "heading"):
+        raise ValueError("loop must be position or heading")
+    c = config.controller
+    g = getattr(c, loop)
+    kp_max = kp_max or max(MAP_RANGE[loop][0], 1.2 * g.kp)
+    parts = loop_parts(config)
+    other = "heading" if loop == "position" else "position"
+    og = getattr(c, other)
+    base = (parts.A0 + og.kp * parts.Akp[other] + og.kd * parts.Akd[other]
+            + g.kd * parts.Akd[loop])
+    kp = np.linspace(0.0, kp_max, n)
+    poles = np.linalg.eigvals(base[None] + kp[:, None, None] * parts.Akp[loop][None])
+    current = np.linalg.eigvals(base + g.kp * parts.Akp[loop])
+    poles = np.take_along_axis(poles, np.argsort(-np.abs(poles), axis=1), axis=1)
+    current = current[np.argsort(-np.abs(current))]
+    return RootLocus(loop=loop, kp=_frozen(kp), kd=float(g.kd), poles=_frozen(poles, complex),
+                     current_kp=float(g.kp), current=_frozen(current, complex))
+
+
+def frequency_views(config: Config, loop: str = "position") -> FrequencyViews:
+    """Bode, Nyquist and root locus at once, from one frequency response."""
+    fr, omega, H = _response(config)
+    m = margins_of(fr)
+    b = bode_from(config, fr, omega, H, m)
+    nq = Nyquist(b.omega, _frozen(H.real), _frozen(H.imag), m)
+    return FrequencyViews(bode=b, nyquist=nq, locus=root_locus(config, loop))
