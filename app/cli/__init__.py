@@ -13,11 +13,22 @@ from collections.abc import Sequence
 
 from sim.errors import OmnitunerError
 
-from . import analyze, identify, kinematics, preset, runout, serve, simulate, tune
+from . import (
+    analyze,
+    identify,
+    kinematics,
+    limit,
+    preset,
+    runout,
+    serve,
+    simulate,
+    track,
+    tune,
+)
 from .common import EXIT_USAGE, Parser
 
 #: The command modules, in the order ``omnituner --help`` lists them.
-COMMANDS = (kinematics, simulate, runout, tune, analyze, identify, preset, serve)
+COMMANDS = (kinematics, simulate, runout, tune, analyze, identify, limit, track, preset, serve)
 
 
 def build_parser() -> argparse.ArgumentParser:
