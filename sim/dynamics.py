@@ -5,7 +5,8 @@ These are the reference forms, written with P̂(θ) as the paper writes it; the 
 the tests hold the two to each other.
 
 * exact:  diag(m, m, J) q̈ = P̂(θ)^T (α U - β P̂(θ) q̇)
-* paper:  diag(m, m, J) q̈ = α P̂(θ)^T U - (3β/2) diag(1, 1, 2L²) q̇   (eq. 23, transpose restored)
+* paper:  diag(m, m, J) q̈ = α P̂(θ)^T U - (N/2) β diag(1, 1, 2L²) q̇   (eq. 23, transpose
+  restored; the paper's 3β/2 is N = 3)
 * printed: eq. (23) literally, α P̂(θ) U without the transpose (3 wheels only); kept to
   show why it is wrong: its closed loop can diverge where the exact one converges.
 """
@@ -16,7 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .config import Config
-from .kinematics import p_hat
+from .kinematics import p_hat, symmetric_damping
 
 
 def world_accel(config: Config, q: np.ndarray, qdot: np.ndarray, U: np.ndarray,
@@ -28,7 +29,7 @@ def world_accel(config: Config, q: np.ndarray, qdot: np.ndarray, U: np.ndarray,
     U = np.asarray(U, dtype=float)
     if model == "exact":
         return P.T @ (m.alpha * U - m.beta * (P @ qdot)) / M
-    damping = 1.5 * m.beta * np.array([1.0, 1.0, 2.0 * r.L**2]) * qdot
+    damping = m.beta * symmetric_damping(P.shape[0], r.L) @ qdot
     if model == "paper":
         return (m.alpha * P.T @ U - damping) / M
     if model == "printed":

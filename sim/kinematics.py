@@ -82,6 +82,16 @@ def check_layout(robot) -> float:
     return c
 
 
+def symmetric_damping(n_wheels: int, L: float) -> np.ndarray:
+    """P̂ᵀP̂ of a symmetric N-wheel robot: diag(N/2, N/2, N L²) = (N/2) diag(1, 1, 2L²).
+
+    For N equally spaced wheels Σ sin² a_i = Σ cos² a_i = N/2 and Σ sin a_i cos a_i = 0,
+    so β times this is the back-EMF damping of eq. (23), the ``paper`` model's, and the
+    target of the ``decoupled`` and ``compensated`` mappings.
+    """
+    return np.diag([n_wheels / 2.0, n_wheels / 2.0, n_wheels * L * L])
+
+
 def mapping_matrix(angles_deg, L: float, mapping: str) -> np.ndarray:
     """W, shape (N, 3), with U = W [F_body; W_theta] for the controller's mapping blocks.
 
@@ -110,6 +120,5 @@ def damping_compensation(angles_deg, L: float, beta_over_alpha: float) -> np.nda
     ν̂ is the camera's body-frame velocity (backward difference).
     """
     p0 = p_hat(angles_deg, L)
-    n = p0.shape[0]
-    sym = np.diag([n / 2.0, n / 2.0, n * L * L])
+    sym = symmetric_damping(p0.shape[0], L)
     return beta_over_alpha * b_pinv(angles_deg, L) @ (p0.T @ p0 - sym)

@@ -5,7 +5,7 @@ velocities and zero voltages, so the plant is linear with P̂(θ*):
 
     x = (q - q*, q̇),  ẋ = [[0, I], [0, -M⁻¹ D]] x + [[0], [α M⁻¹ P̂(θ*)^T]] U
 
-with D = β P̂^T P̂ (exact, pymunk) or (3β/2) diag(1, 1, 2L²) (paper). It is discretized
+with D = β P̂^T P̂ (exact, pymunk) or (N/2) β diag(1, 1, 2L²) (paper). It is discretized
 at the control period with a zero-order hold (python-control's ``sample_system``).
 The controller is the digital PD of :mod:`sim.controller` without its limiters:
 ``U_k = -G_p z_k - G_d (z_k - z_{k-1}) / T`` (+ the compensation term), z_k the
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Config
-from .kinematics import damping_compensation, mapping_matrix, p_hat
+from .kinematics import damping_compensation, mapping_matrix, p_hat, symmetric_damping
 
 
 def _continuous(config: Config, theta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -32,7 +32,7 @@ def _continuous(config: Config, theta: float) -> tuple[np.ndarray, np.ndarray]:
     P = p_hat(r.wheel_angles_deg, r.L, theta)
     Minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
     if config.plant.model == "paper":
-        D = 1.5 * m.beta * np.diag([1.0, 1.0, 2.0 * r.L**2])
+        D = m.beta * symmetric_damping(r.n_wheels, r.L)
     else:
         D = m.beta * P.T @ P
     A = np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 3)), -Minv @ D]])

@@ -3,7 +3,7 @@
 * ``exact``: the first-principles model of the physics notes,
   ``diag(m, m, J) q̈ = P̂(θ)^T (α U - β P̂(θ) q̇)``.
 * ``paper``: eq. (23) with the transpose restored,
-  ``diag(m, m, J) q̈ = α P̂(θ)^T U - (3β/2) diag(1, 1, 2L²) q̇``: the symmetric robot's
+  ``diag(m, m, J) q̈ = α P̂(θ)^T U - (N/2) β diag(1, 1, 2L²) q̇``: the symmetric robot's
   isotropic damping, which the paper applies to its asymmetric robot. It equals
   ``exact`` only for a symmetric layout.
 * ``pymunk``: a pymunk body pushed by the wheel forces (Chipmunk integrates it).
@@ -27,7 +27,7 @@ import numpy as np
 
 from ._backend import SCALAR, Backend
 from .config import Config
-from .kinematics import drive_directions
+from .kinematics import drive_directions, symmetric_damping
 from .runout import hub_height
 
 #: Largest h·|rate| per RK4 step: keeps the step error far below a micrometre.
@@ -46,7 +46,7 @@ def damping_matrix(config: Config, model: str | None = None) -> np.ndarray:
     minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
     beta = config.motor.beta
     if model == "paper":
-        return -1.5 * beta * minv @ np.diag([1.0, 1.0, 2.0 * r.L**2])
+        return -beta * minv @ symmetric_damping(r.n_wheels, r.L)
     return -beta * minv @ p0.T @ p0
 
 

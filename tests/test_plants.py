@@ -46,6 +46,24 @@ def test_paper_equals_exact_for_the_symmetric_robot():
     np.testing.assert_allclose(a.u, b.u, atol=1e-9)
 
 
+@pytest.mark.parametrize("n", [3, 4, 5, 6])
+def test_paper_equals_exact_for_symmetric_layouts_of_3_to_6_wheels(n):
+    """Eq. (23)'s damping is (N/2) β diag(1, 1, 2L²): the symmetric N-wheel robot's."""
+    from sim.dynamics import world_accel
+    from sim.linear import closed_loop_matrix
+
+    angles = ",".join(f"{360.0 * i / n:g}" for i in range(n))
+    over = (f"robot.wheel_angles_deg={angles}", "step.target=0.6,-0.4,2.0")
+    exact, paper = cfg("plant.model=exact", *over), cfg("plant.model=paper", *over)
+    np.testing.assert_allclose(damping_matrix(exact), damping_matrix(paper), atol=1e-12)
+    q, qd, U = np.array([0.1, 0.2, 0.7]), np.array([0.3, -0.2, 1.1]), np.linspace(-3, 3, n)
+    np.testing.assert_allclose(world_accel(exact, q, qd, U, "exact"),
+                               world_accel(paper, q, qd, U, "paper"), atol=1e-12)
+    np.testing.assert_allclose(closed_loop_matrix(exact), closed_loop_matrix(paper), atol=1e-12)
+    a, b = simulate(exact), simulate(paper)
+    np.testing.assert_allclose(a.pose, b.pose, atol=1e-9)
+
+
 def test_paper_differs_from_exact_on_the_asymmetric_robot():
     """The notes: millimetres on small steps, tens of millimetres on large saturated ones."""
     small = [simulate(cfg(f"plant.model={m}", "step.target=0.1,0.05,0.3")) for m in
