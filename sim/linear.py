@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,14 +61,20 @@ class LoopParts:
 
 
 def loop_parts(config: Config, theta: float | None = None,
-               open_x: bool = False) -> LoopParts:
+               open_x: bool = False, alpha_scale: float = 1.0,
+               latency: int | None = None,
+               plant: tuple[np.ndarray, np.ndarray] | None = None) -> LoopParts:
     """The closed-loop matrix split by gain. ``open_x`` leaves the world-x position
-    feedback out (for the loop transfer of :func:`position_margins`)."""
+    feedback out (for the loop transfer of :func:`loop_transfer`). ``alpha_scale``
+    scales the plant's motor gain (the ZOH input matrix is linear in α) while the
+    controller keeps the configured one; ``latency`` replaces the camera latency;
+    ``plant`` is :func:`discrete_plant`'s (Ad, Bd) at ``theta`` when already known."""
     theta = config.step.target[2] if theta is None else theta
-    Ad, Bd = discrete_plant(config, theta)
+    Ad, Bd = discrete_plant(config, theta) if plant is None else plant
+    Bd = alpha_scale * Bd
     r, c, mot = config.robot, config.controller, config.motor
     T = c.period
-    lat = config.plant.camera_latency
+    lat = config.plant.camera_latency if latency is None else latency
     n_delay = 3 * (lat + 1)  # p_{k-1} ... p_{k-1-lat}
     n = 6 + n_delay
     W = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
@@ -116,8 +121,11 @@ def loop_parts(config: Config, theta: float | None = None,
     return LoopParts(A0, Akp, Akd, T)
 
 
-def closed_loop_matrix(config: Config, theta: float | None = None) -> np.ndarray:
-    parts = loop_parts(config, theta)
+def closed_loop_matrix(config: Config, theta: float | None = None, alpha_scale: float = 1.0,
+                       latency: int | None = None,
+                       plant: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """A_cl of the sampled closed loop, both loops (see :func:`loop_parts`)."""
+    parts = loop_parts(config, theta, alpha_scale=alpha_scale, latency=latency, plant=plant)
     c = config.controller
     return (parts.A0 + c.position.kp * parts.Akp["position"] + c.position.kd *
             parts.Akd["position"] + c.heading.kp * parts.Akp["heading"] + c.heading.kd *
@@ -138,6 +146,8 @@ class Analysis:
     phase_margin_deg: float | None
     gain_crossover: float | None  # [rad/s] where |L| = 1
     phase_crossover: float | None  # [rad/s] where arg L = -180°
+    motor_gain_margin: float | None = None  # [-] factor on motor.alpha; None: none to 100x
+    delay_margin_frames: int | None = None  # [frames] extra camera latency tolerated
 
     def to_dict(self) -> dict:
         def num(v):
@@ -153,7 +163,9 @@ class Analysis:
                         "gain_margin_db": num(self.gain_margin_db),
                         "phase_margin_deg": num(self.phase_margin_deg),
                         "gain_crossover_rad_s": num(self.gain_crossover),
-                        "phase_crossover_rad_s": num(self.phase_crossover)},
+                        "phase_crossover_rad_s": num(self.phase_crossover),
+                        "motor_gain_margin": num(self.motor_gain_margin),
+                        "delay_margin_frames": self.delay_margin_frames},
         }
 
 
@@ -167,14 +179,45 @@ def pole_damping(poles: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarr
     return zeta, wn
 
 
-def position_margins(config: Config) -> tuple[float, float, float, float]:
-    """(gm, pm [deg], w_gc, w_pc) of the world-x position loop, the others closed.
+#: Points of the log-spaced frequency grid the margins are searched on (then refined).
+MARGIN_GRID_POINTS = 4000
+#: Lowest frequency of that grid [rad/s]: far below any crossover of a robot's loop.
+MARGIN_GRID_MIN = 1e-3
+#: ``motor_gain_margin`` is searched up to this factor on motor.alpha (null beyond).
+MOTOR_GAIN_SEARCH_MAX = 100.0
+#: ``delay_margin_frames`` is searched up to this many extra frames (null beyond: more
+#: than 0.6 s of extra latency at 50 Hz).
+DELAY_SEARCH_MAX = 30
 
-    The loop is broken at the world-x component of F: L(z) = K(z) P_x(z), K the PD
-    (kp + kd (1 - z⁻¹)/T), P_x from F_x to the camera's x with every other loop closed.
-    """
-    import control
 
+@dataclass(frozen=True)
+class LoopTransfer:
+    """The world-x position loop broken at the world-x component of F (the other loops
+    closed): L(z) = K(z) C (zI - A)⁻¹ B, K the PD ``kp + kd (1 - z⁻¹)/T``."""
+
+    A: np.ndarray
+    B: np.ndarray  # (n, 1)
+    C: np.ndarray  # (1, n)
+    kp: float
+    kd: float
+    period: float
+
+    def __call__(self, omega) -> np.ndarray:
+        """L(e^{jωT}) at each ω [rad/s] (complex, same shape as ``omega``)."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        z = np.exp(1j * w * self.period)
+        n = self.A.shape[0]
+        # (zI - A)⁻¹ B for every z at once: one batched solve
+        eye = np.eye(n)
+        sol = np.linalg.solve(z[:, None, None] * eye[None] - self.A[None], self.B[None])
+        plant = (self.C[None] @ sol)[:, 0, 0]
+        pd = self.kp + self.kd * (1.0 - 1.0 / z) / self.period
+        out = pd * plant
+        return out.reshape(np.shape(omega)) if np.ndim(omega) else out[0]
+
+
+def loop_transfer(config: Config) -> LoopTransfer:
+    """The position loop's transfer, broken at world-x F (see :class:`LoopTransfer`)."""
     c = config.controller
     parts = loop_parts(config, open_x=True)
     A = (parts.A0 + c.position.kp * parts.Akp["position"] + c.position.kd *
@@ -182,7 +225,7 @@ def position_margins(config: Config) -> tuple[float, float, float, float]:
          parts.Akd["heading"])
     n = A.shape[0]
     theta = config.step.target[2]
-    Ad, Bd = discrete_plant(config, theta)
+    _, Bd = discrete_plant(config, theta)
     r = config.robot
     W = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
     ct, st = math.cos(theta), math.sin(theta)
@@ -192,14 +235,138 @@ def position_margins(config: Config) -> tuple[float, float, float, float]:
     lat = config.plant.camera_latency
     C = np.zeros((1, n))
     C[0, 0 if lat == 0 else 6 + 3 * (lat - 1)] = 1.0  # the camera's x: z_k
-    T = c.period
-    plant = control.ss(A, B, C, 0, T)
-    pd = control.tf([c.position.kp + c.position.kd / T, -c.position.kd / T], [1, 0], T)
-    loop = pd * control.ss2tf(plant)
-    with warnings.catch_warnings():  # control warns when it falls back to its FRD method
-        warnings.simplefilter("ignore")
-        gm, pm, wpc, wgc = control.margin(loop)
-    return float(gm), float(pm), float(wgc), float(wpc)
+    return LoopTransfer(A, B, C, c.position.kp, c.position.kd, c.period)
+
+
+def loop_frequency_response(config: Config, omega) -> np.ndarray:
+    """L(e^{jωT}) of the world-x position loop at each ω [rad/s] (0 < ω ≤ π/T).
+
+    The loop is broken at the world-x component of F with every other loop closed
+    (see :class:`LoopTransfer`); the closed loop is stable-margined by 1 + L.
+    """
+    return loop_transfer(config)(omega)
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Gain and phase margins of a sampled loop from its frequency response."""
+
+    gain_margin: float  # [-] factor on the loop gain; inf when the phase never crosses -180°
+    phase_margin_deg: float  # [deg]; inf when |L| never crosses 1
+    gain_crossover: float  # [rad/s] where |L| = 1 (nan if none)
+    phase_crossover: float  # [rad/s] where arg L = -180° (nan if none)
+
+
+def _crossings(f, grid: np.ndarray, values: np.ndarray) -> list[float]:
+    """Every ω where ``f`` changes sign between grid points, refined by Brent's method."""
+    from scipy.optimize import brentq
+
+    out = []
+    sign = np.sign(values)
+    for i in np.nonzero(sign[:-1] * sign[1:] < 0)[0]:
+        out.append(float(brentq(f, grid[i], grid[i + 1], xtol=1e-12, rtol=1e-12)))
+    out += [float(grid[i]) for i in np.nonzero(values == 0.0)[0]]
+    return out
+
+
+def frequency_margins(L, period: float, points: int = MARGIN_GRID_POINTS) -> Margins:
+    """Margins of the sampled loop ``L(ω)`` (a callable, complex) on a dense grid up to
+    the Nyquist frequency π/T, each crossing refined: never polynomial root finding.
+
+    Gain margin: the smallest 1/|L| above 1 where L crosses the negative real axis
+    (arg L = -180°), i.e. how far the loop gain can rise (if every crossing has |L| > 1,
+    the largest 1/|L|: the loop is unstable or only conditionally stable). Phase margin:
+    the smallest 180° + arg L, wrapped to [-180°, 180°), where |L| crosses 1. A crossing
+    exactly at Nyquist counts (L is real there).
+    """
+    nyquist = math.pi / period
+    grid = np.unique(np.concatenate([
+        np.geomspace(MARGIN_GRID_MIN, nyquist, points),
+        np.linspace(nyquist / points, nyquist, points)]))
+    Lg = L(grid)
+
+    def log_mag(w: float) -> float:
+        return float(np.log(np.abs(L(np.array([w]))[0])))
+
+    def imag(w: float) -> float:
+        return float(L(np.array([w]))[0].imag)
+
+    gcs = _crossings(log_mag, grid, np.log(np.abs(Lg)))
+    pcs = [w for w in _crossings(imag, grid, Lg.imag)
+           if L(np.array([w]))[0].real < 0]
+    if abs(Lg[-1].imag) <= 1e-12 * abs(Lg[-1]) and Lg[-1].real < 0:
+        pcs.append(float(grid[-1]))  # at Nyquist L is real: a crossing if negative
+    gm, wpc = math.inf, math.nan
+    gains = [(1.0 / float(np.abs(L(np.array([w]))[0])), w) for w in pcs]
+    above = [gw for gw in gains if gw[0] > 1.0]
+    if above:
+        gm, wpc = min(above)
+    elif gains:
+        gm, wpc = max(gains)
+    pm, wgc = math.inf, math.nan
+    for w in gcs:
+        ph = math.degrees(float(np.angle(L(np.array([w]))[0])))
+        margin = (ph + 360.0) % 360.0 - 180.0  # 180° + arg L, wrapped
+        if margin < pm:
+            pm, wgc = margin, w
+    return Margins(gm, pm, wgc, wpc)
+
+
+def position_margins(config: Config) -> Margins:
+    """Margins of the world-x position loop, the others closed (:func:`loop_transfer`)."""
+    T = loop_transfer(config)
+    return frequency_margins(T, config.controller.period)
+
+
+def spectral_radius(config: Config, alpha_scale: float = 1.0, latency: int | None = None,
+                    plant: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+    """Largest |pole| of the sampled closed loop, both loops, with the plant's motor
+    gain scaled by ``alpha_scale`` (the controller keeps the configured α, as a real
+    controller would) and the camera latency set to ``latency`` frames."""
+    return float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(
+        config, alpha_scale=alpha_scale, latency=latency, plant=plant)))))
+
+
+def motor_gain_margin(config: Config, search_max: float = MOTOR_GAIN_SEARCH_MAX,
+                      tol: float = 1e-4) -> float | None:
+    """The factor on motor.alpha (the motor gain: battery voltage, motor spread) at which
+    the sampled closed loop, both loops together, first loses stability; None when it
+    stays stable up to ``search_max`` or is unstable as configured.
+
+    Scanned on a geometric grid (a loop may be stable again past an unstable band: the
+    first loss counts), then bisected on the spectral radius to ``tol`` (relative).
+    """
+    plant = discrete_plant(config)
+    if spectral_radius(config, plant=plant) >= 1.0:
+        return None
+    grid = np.geomspace(1.0, search_max, 121)
+    prev = 1.0
+    for k in grid[1:]:
+        if spectral_radius(config, alpha_scale=float(k), plant=plant) >= 1.0:
+            lo, hi = prev, float(k)
+            while hi / lo - 1.0 > tol:
+                mid = math.sqrt(lo * hi)
+                if spectral_radius(config, alpha_scale=mid, plant=plant) >= 1.0:
+                    hi = mid
+                else:
+                    lo = mid
+            return math.sqrt(lo * hi)
+        prev = float(k)
+    return None
+
+
+def delay_margin_frames(config: Config, search_max: int = DELAY_SEARCH_MAX) -> int | None:
+    """How many frames of camera latency beyond the configured one the sampled closed
+    loop still tolerates: latency + margin is stable, latency + margin + 1 is not.
+    None when it is unstable as configured or stays stable ``search_max`` frames on."""
+    lat = config.plant.camera_latency
+    plant = discrete_plant(config)
+    if spectral_radius(config, plant=plant) >= 1.0:
+        return None
+    for extra in range(1, search_max + 1):
+        if spectral_radius(config, latency=lat + extra, plant=plant) >= 1.0:
+            return extra - 1
+    return None
 
 
 def analyze(config: Config) -> Analysis:
@@ -209,10 +376,11 @@ def analyze(config: Config) -> Analysis:
     poles = poles[np.argsort(-np.abs(poles))]
     rho = float(np.max(np.abs(poles)))
     zeta, wn = pole_damping(poles, config.controller.period)
-    gm = pm = wgc = wpc = math.nan
+    m = Margins(math.nan, math.nan, math.nan, math.nan)
     if config.controller.position.kp > 0:
         with contextlib.suppress(ValueError, np.linalg.LinAlgError):  # a degenerate loop
-            gm, pm, wgc, wpc = position_margins(config)
+            m = position_margins(config)
+    gm = m.gain_margin
 
     def fin(v: float) -> float | None:
         return float(v) if math.isfinite(v) else None
@@ -221,8 +389,10 @@ def analyze(config: Config) -> Analysis:
                     natural_freq=wn, gain_margin=fin(gm),
                     gain_margin_db=fin(20 * math.log10(gm)) if math.isfinite(gm) and gm > 0
                     else None,
-                    phase_margin_deg=fin(pm), gain_crossover=fin(wgc),
-                    phase_crossover=fin(wpc))
+                    phase_margin_deg=fin(m.phase_margin_deg), gain_crossover=fin(m.gain_crossover),
+                    phase_crossover=fin(m.phase_crossover),
+                    motor_gain_margin=motor_gain_margin(config),
+                    delay_margin_frames=delay_margin_frames(config))
 
 
 @dataclass(frozen=True)

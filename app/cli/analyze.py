@@ -1,4 +1,9 @@
-"""``omnituner analyze``: poles, damping and margins of the sampled loop."""
+"""``omnituner analyze``: poles, damping and margins of the sampled loop.
+
+Gain and phase margins come from the frequency response of the world-x position loop
+(dense grid to Nyquist, refined crossings); the motor gain margin (factor on
+motor.alpha) and the delay margin (extra frames of camera latency) from the poles of
+the whole sampled closed loop."""
 
 from __future__ import annotations
 
@@ -9,7 +14,7 @@ from .common import fmt
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from sim.linear import analyze
+    from sim.linear import DELAY_SEARCH_MAX, MOTOR_GAIN_SEARCH_MAX, analyze
 
     config = common.config_from(args)
     a = analyze(config).to_dict()
@@ -28,6 +33,16 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     print(f"position loop (broken at world-x F): gain margin {fmt(m['gain_margin_db'], ' dB')}"
           f", phase margin {fmt(m['phase_margin_deg'], ' deg')} at "
           f"{fmt(m['gain_crossover_rad_s'], ' rad/s')}")
+    if not a["stable"]:
+        print("motor gain and delay margins: none (the loop is unstable as configured)")
+        return 0
+    k, d = m["motor_gain_margin"], m["delay_margin_frames"]
+    motor = (f"motor gain margin {k:.3g}x motor.alpha" if k is not None else
+             f"motor gain margin: stable up to {MOTOR_GAIN_SEARCH_MAX:g}x motor.alpha")
+    delay = (f"delay margin {d} frames ({d / config.controller.rate_hz * 1000:.0f} ms) of "
+             "camera latency beyond the configured" if d is not None else
+             f"delay margin: more than {DELAY_SEARCH_MAX} frames")
+    print(f"both loops: {motor}; {delay}")
     return 0
 
 
