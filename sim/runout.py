@@ -12,6 +12,11 @@ the formula; for round rollers of radius r it gives ``(R - r) cos psi + r`` and 
 run-out of ``(R - r)(1 - cos(pi/n))``. No single R reproduces both of the paper's
 claims (about 1 mm at 12 rollers and 0.08-0.1 mm at 22); R = 30 mm gives the
 22-roller figure.
+
+The formula holds only while a roller is at least as wide as a gap (w >= c/R, i.e.
+n <= pi R / (2c): 23 rollers for R = 30 mm, c = 2 mm). With a wider gap the hub drops
+into the gap deeper than a chord sags, and the true run-out is R (1 - cos(c/R)):
+:func:`runout_mm` is the true value in both cases, :func:`runout_formula` the paper's.
 """
 
 from __future__ import annotations
@@ -44,6 +49,23 @@ def runout_formula(radius_mm: float, rollers: int, half_gap_mm: float = 2.0) -> 
     """Eqs. (1)-(5): maximum run-out R (1 - cos(pi/n - c/R)) [mm], flat-chord rollers."""
     _check(radius_mm, rollers, half_gap_mm)
     return radius_mm * (1.0 - math.cos(math.pi / rollers - half_gap_mm / radius_mm))
+
+
+def formula_applies(radius_mm: float, rollers: int, half_gap_mm: float = 2.0) -> bool:
+    """Whether eqs. (1)-(5) give the true run-out of flat-chord rollers: a roller is at
+    least as wide as a gap (w = pi/n - c/R >= c/R)."""
+    _check(radius_mm, rollers, half_gap_mm)
+    return math.pi / rollers - half_gap_mm / radius_mm >= half_gap_mm / radius_mm
+
+
+def formula_note(radius_mm: float, rollers: int, half_gap_mm: float = 2.0) -> str | None:
+    """Why the formula does not apply (None where it does), in one line."""
+    if formula_applies(radius_mm, rollers, half_gap_mm):
+        return None
+    roller = 2.0 * (math.pi * radius_mm / rollers - half_gap_mm)  # [mm] arc of one roller
+    return (f"the formula of eqs. 1-5 does not apply at {rollers} rollers: the "
+            f"{2 * half_gap_mm:g} mm gap is wider than a roller ({roller:.2f} mm), so the hub "
+            "drops into the gap")
 
 
 def touching_roller_radius(radius_mm: float, rollers: int) -> float:
@@ -94,9 +116,16 @@ def runout_numeric(radius_mm: float, rollers: int, half_gap_mm: float = 2.0,
 
 def runout_mm(radius_mm: float, rollers: int, half_gap_mm: float = 2.0,
               profile: str = "chord", roller_radius_mm: float | None = None) -> float:
-    """Run-out [mm]: the paper's formula for chords, the closed form for round rollers."""
+    """The true run-out [mm] in closed form (what :func:`runout_numeric` rolls out).
+
+    Chords: ``R (1 - cos(max(w, c/R)))``, the paper's formula while a roller is at least
+    as wide as a gap, the hub dropping into the gap beyond. Round rollers of radius r:
+    ``(R - r)(1 - cos(pi/n))``.
+    """
     if profile == "chord":
-        return runout_formula(radius_mm, rollers, half_gap_mm)
+        _check(radius_mm, rollers, half_gap_mm)
+        w = math.pi / rollers - half_gap_mm / radius_mm
+        return radius_mm * (1.0 - math.cos(max(w, half_gap_mm / radius_mm)))
     if profile == "round":
         _check(radius_mm, rollers, half_gap_mm)
         r = touching_roller_radius(radius_mm, rollers) if roller_radius_mm is None \

@@ -63,6 +63,32 @@ def test_runout_json_and_table(capsys):
     assert code == 0 and "0.0869 mm" in out
 
 
+def test_runout_shows_the_true_value_where_the_formula_fails(capsys):
+    """30 rollers on R 30 mm, c 2 mm: the 4 mm gap is wider than a roller; the true
+    run-out is 0.0666 mm, the formula's 0.0217 mm is shown beside it with a note."""
+    code, out, _ = run(capsys, "runout", "--radius-mm", "30", "--rollers", "30", "--json")
+    doc = json.loads(out)
+    assert code == 0
+    assert doc["runout_mm"] == pytest.approx(0.0666, abs=5e-5)
+    assert doc["runout_mm"] == pytest.approx(doc["numeric_mm"], rel=1e-6)
+    assert doc["formula_mm"] == pytest.approx(0.0217, abs=5e-5)
+    assert doc["formula_applies"] is False and "does not apply" in doc["note"]
+    code, out, _ = run(capsys, "runout", "--radius-mm", "30", "--rollers", "22", "--json")
+    doc = json.loads(out)
+    assert doc["formula_applies"] is True and doc["note"] is None
+    assert doc["runout_mm"] == pytest.approx(doc["formula_mm"], rel=1e-9)
+    code, out, _ = run(capsys, "runout", "--radius-mm", "30", "--rollers", "20-30", "--json")
+    rows = {r["rollers"]: r for r in json.loads(out)["table"]}
+    assert rows[30]["runout_mm"] == pytest.approx(0.0666, abs=5e-5)
+    assert rows[30]["formula_mm"] == pytest.approx(0.0217, abs=5e-5)
+    assert [n for n, r in rows.items() if not r["formula_applies"]] == list(range(24, 31))
+    code, out, _ = run(capsys, "runout", "--radius-mm", "30", "--rollers", "30")
+    assert "run-out 0.0666 mm" in out and "0.0217 mm" in out and "does not apply" in out
+    code, out, _ = run(capsys, "runout", "--radius-mm", "30", "--rollers", "20-30")
+    line30 = next(line for line in out.splitlines() if line.split()[:1] == ["30"])
+    assert "0.0666 mm" in line30 and "0.0217 mm" in line30 and line30.endswith("*")
+
+
 @pytest.mark.parametrize("argv, match", [
     (["simulate", "--set", "controller.position.kpp=1"], "unknown key"),
     (["simulate", "--set", "robot.wheel_angles_deg=5,5,5"], "singular"),

@@ -8,6 +8,8 @@ import pytest
 
 from sim import ConfigError
 from sim.runout import (
+    formula_applies,
+    formula_note,
     runout_formula,
     runout_mm,
     runout_numeric,
@@ -41,13 +43,24 @@ def test_rolling_flat_chords_reproduces_the_formula(R, n, c):
     if w <= 0:
         pytest.skip("no roller left")
     numeric = runout_numeric(R, n, c, "chord")
+    assert runout_mm(R, n, c) == pytest.approx(numeric, rel=1e-6)  # the true value
+    assert formula_applies(R, n, c) == (w >= c / R)
     if w >= c / R:
         assert numeric == pytest.approx(runout_formula(R, n, c), rel=1e-6)
+        assert formula_note(R, n, c) is None
     else:
         # a gap wider than a roller: the hub drops deeper into the gap than the chord sags,
         # R (1 - cos(c/R)), which the paper's formula does not see
         assert numeric == pytest.approx(R * (1 - math.cos(c / R)), rel=1e-6)
         assert numeric > runout_formula(R, n, c)
+        assert "does not apply" in formula_note(R, n, c)
+
+
+def test_the_issue_case_30_rollers():
+    """R 30 mm, c 2 mm, 30 rollers: the true run-out is 0.0666 mm, the formula 0.0217."""
+    assert runout_mm(30, 30, 2) == pytest.approx(0.0666, abs=5e-5)
+    assert runout_formula(30, 30, 2) == pytest.approx(0.0217, abs=5e-5)
+    assert [n for n in range(6, 48) if not formula_applies(30, n, 2)] == list(range(24, 48))
 
 
 @pytest.mark.parametrize("n", [8, 12, 22])
@@ -59,11 +72,13 @@ def test_round_rollers_follow_their_closed_form(n):
         25 * (1 - math.cos(math.pi / n)))
 
 
-def test_table_falls_with_more_rollers():
+def test_table_falls_with_more_rollers_until_the_gap_is_wider_than_a_roller():
     table = runout_table(30, range(8, 31))
     assert [n for n, _ in table] == list(range(8, 31))
-    values = [v for _, v in table]
+    values = [v for n, v in table if n <= 24]
     assert all(a > b for a, b in zip(values, values[1:], strict=False))
+    # from 24 rollers on the hub drops into the 4 mm gap: R (1 - cos(c/R)) whatever n
+    assert all(v == pytest.approx(30 * (1 - math.cos(2 / 30))) for n, v in table if n >= 24)
 
 
 @pytest.mark.parametrize("args, match", [

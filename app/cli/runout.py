@@ -1,4 +1,7 @@
-"""``omnituner runout``: wheel run-out against roller count."""
+"""``omnituner runout``: wheel run-out against roller count.
+
+``runout_mm`` is the true run-out (what rolling the wheel gives); ``formula_mm`` the
+paper's eqs. 1-5 beside it, with a note where the formula does not apply."""
 
 from __future__ import annotations
 
@@ -35,38 +38,65 @@ def cmd_runout(args: argparse.Namespace) -> int:
         raise OmnitunerError(f"--radius-mm must be a positive number (got {args.radius_mm:g})")
     kw = dict(half_gap_mm=args.half_gap_mm, profile=args.profile,
               roller_radius_mm=args.roller_radius_mm)
-    assumption = ("flat-chord rollers (the paper's formula, eqs. 1-5)" if args.profile == "chord"
+    assumption = ("flat-chord rollers" if args.profile == "chord"
                   else "round rollers of radius r: (R - r)(1 - cos(pi/n))")
+    c = args.half_gap_mm
+
+    def applies(n: int) -> bool:
+        return args.profile == "chord" and ro.formula_applies(args.radius_mm, n, c)
+
+    def note(n: int) -> str | None:
+        if args.profile != "chord":
+            return "the formula of eqs. 1-5 is for flat-chord rollers, not round ones"
+        return ro.formula_note(args.radius_mm, n, c)
+
     if len(counts) == 1 and "-" not in args.rollers:
         n = counts[0]
         value = ro.runout_mm(args.radius_mm, n, **kw)
+        formula = ro.runout_formula(args.radius_mm, n, c)
         numeric = ro.runout_numeric(args.radius_mm, n, **kw)
         if args.json:
-            print(common.dump({"runout_mm": value, "numeric_mm": numeric, "rollers": n,
-                         "radius_mm": args.radius_mm, "half_gap_mm": args.half_gap_mm,
-                         "profile": args.profile}))
+            print(common.dump({"runout_mm": value, "formula_mm": formula,
+                               "formula_applies": applies(n), "note": note(n),
+                               "numeric_mm": numeric, "rollers": n,
+                               "radius_mm": args.radius_mm, "half_gap_mm": c,
+                               "profile": args.profile}))
         else:
             print(f"run-out {value:.4f} mm (rolled numerically: {numeric:.4f} mm) for {n} "
-                  f"rollers on R = {args.radius_mm:g} mm, {assumption}")
+                  f"rollers on R = {args.radius_mm:g} mm, c = {c:g} mm, {assumption}")
+            print(f"formula of eqs. 1-5: {formula:.4f} mm"
+                  + ("" if applies(n) else f"; {note(n)}"))
         return 0
     table = ro.runout_table(args.radius_mm, counts, **kw)
     if not table:
         raise OmnitunerError(f"no roller count in {args.rollers} leaves room for rollers with "
-                             f"--half-gap-mm {args.half_gap_mm:g}")
+                             f"--half-gap-mm {c:g}")
     if args.json:
-        print(common.dump({"radius_mm": args.radius_mm, "half_gap_mm": args.half_gap_mm,
-                     "profile": args.profile,
-                     "table": [{"rollers": n, "runout_mm": v} for n, v in table]}))
+        print(common.dump({"radius_mm": args.radius_mm, "half_gap_mm": c,
+                           "profile": args.profile,
+                           "table": [{"rollers": n, "runout_mm": v,
+                                      "formula_mm": ro.runout_formula(args.radius_mm, n, c),
+                                      "formula_applies": applies(n), "note": note(n)}
+                                     for n, v in table]}))
     else:
-        print(f"R = {args.radius_mm:g} mm, c = {args.half_gap_mm:g} mm, {assumption}")
-        print(f"{'rollers':>8}  {'run-out':>10}")
+        print(f"R = {args.radius_mm:g} mm, c = {c:g} mm, {assumption}")
+        print(f"{'rollers':>8}  {'run-out':>10}  {'formula (eqs. 1-5)':>18}")
         for n, v in table:
-            print(f"{n:>8}  {v:>7.4f} mm")
+            mark = "" if applies(n) else " *"
+            print(f"{n:>8}  {v:>7.4f} mm  {ro.runout_formula(args.radius_mm, n, c):>15.4f} mm"
+                  f"{mark}")
+        wide = [n for n, _ in table if not applies(n)]
+        if wide and args.profile == "chord":
+            print(f"* the formula does not apply: the {2 * c:g} mm gap is wider than a roller, "
+                  "so the hub drops into the gap")
+        elif wide:
+            print(f"* {note(wide[0])}")
     return 0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("runout", help="wheel run-out against roller count (eqs. 1-5)")
+    p = sub.add_parser("runout", help="wheel run-out against roller count (true value, and "
+                       "the formula of eqs. 1-5 beside it)")
     p.add_argument("--radius-mm", type=float, required=True, help="wheel radius R [mm]")
     p.add_argument("--rollers", required=True, help="roller count, or a range like 8-30")
     p.add_argument("--half-gap-mm", type=float, default=2.0,
