@@ -24,6 +24,7 @@ import numpy as np
 
 from .config import Config
 from .kinematics import damping_compensation, mapping_matrix, p_hat, symmetric_damping
+from .limits import gain_limits
 
 
 def _continuous(config: Config, theta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -409,8 +410,10 @@ class StabilityMap:
         return self.radius < 1.0
 
 
-#: Default map ranges (kp_max, kd_max) per loop: the dashboard's slider ranges.
-MAP_RANGE = {"position": (300.0, 30.0), "heading": (60.0, 5.0)}
+#: Default map ranges (kp_max, kd_max) per loop: the tops of the gain ranges in
+#: :data:`sim.limits.LIMITS`, where the dashboard's sliders end.
+MAP_RANGE = {loop: (gain_limits(loop)[0].hi, gain_limits(loop)[1].hi)
+             for loop in ("position", "heading")}
 
 
 def stability_map(config: Config, loop: str = "position", kp_max: float | None = None,
@@ -419,14 +422,15 @@ def stability_map(config: Config, loop: str = "position", kp_max: float | None =
     if loop not in ("position", "heading"):
         raise ValueError("loop must be position or heading")
     c = config.controller
-    kp_max = kp_max or MAP_RANGE[loop][0]
-    kd_max = kd_max or MAP_RANGE[loop][1]
+    kp_range, kd_range = gain_limits(loop)
+    kp_max = kp_max or kp_range.hi
+    kd_max = kd_max or kd_range.hi
     parts = loop_parts(config)
     other = "heading" if loop == "position" else "position"
     og = getattr(c, other)
     base = parts.A0 + og.kp * parts.Akp[other] + og.kd * parts.Akd[other]
-    kp = np.linspace(0.0, kp_max, n)
-    kd = np.linspace(0.0, kd_max, n)
+    kp = np.linspace(kp_range.lo, kp_max, n)
+    kd = np.linspace(kd_range.lo, kd_max, n)
     A = (base[None, None] + kp[None, :, None, None] * parts.Akp[loop][None, None]
          + kd[:, None, None, None] * parts.Akd[loop][None, None])
     radius = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)

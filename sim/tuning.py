@@ -27,14 +27,18 @@ import numpy as np
 
 from .config import Config, with_gains
 from .errors import ConfigError
+from .limits import gain_limits
 from .metrics import batch_axis_metrics
 from .simulate import simulate_batch
 
 LOOPS = ("position", "heading")
-#: Upper ends of the gain ladders [V/m, V s/m] and [V/rad, V s/rad].
-KP_RANGE = {"position": (2.0, 600.0), "heading": (0.2, 120.0)}
-KD_MAX = {"position": 40.0, "heading": 6.0}
-RUNGS = 40
+#: Where the Kp ladder starts [V/m] and [V/rad]; it ends at the top of the gain's range in
+#: :data:`sim.limits.LIMITS`, as does the Kd ladder: the tuner searches only inside the
+#: ranges the page's sliders and validation allow.
+KP_START = {"position": 2.0, "heading": 0.2}
+#: The Kd ladder's top per loop, from the same table (kept for the dashboard's sweeps).
+KD_MAX = {loop: gain_limits(loop)[1].hi for loop in LOOPS}
+RUNGS = 48
 MAX_ROUNDS = 6
 
 
@@ -43,14 +47,16 @@ class Specs:
     """What "acceptable" means: rise time [s], overshoot ceiling [%], settling [s]."""
 
     rise_time: float = 0.5
-    overshoot_pct: float = 10.0
+    overshoot_pct: float = 10.0  # 0 is a valid request: no overshoot
     settling_time: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("rise_time", "overshoot_pct"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ConfigError(f"spec {name} must be a positive number (got {v!r})")
+        v = self.rise_time
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise ConfigError(f"spec rise_time must be a positive number (got {v!r})")
+        v = self.overshoot_pct
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ConfigError(f"spec overshoot_pct must be a number >= 0 (got {v!r})")
         s = self.settling_time
         if s is not None and (not math.isfinite(s) or s <= 0):
             raise ConfigError(f"spec settling_time must be a positive number (got {s!r})")
@@ -160,7 +166,9 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
                progress: Callable[[str, int, str], None] | None = None) -> tuple[
         float, float, bool, str]:
     cfg = loop_config(config, loop)
-    lo, hi = KP_RANGE[loop]
+    kp_range, kd_range = gain_limits(loop)
+    lo, hi = max(KP_START[loop], kp_range.lo), kp_range.hi
+    kd_hi = kd_range.hi
     kp, kd = lo, 0.0  # the paper's start: derivative action removed
     best: tuple[float, float, float] | None = None  # (violation, kp, kd)
     last_violation = math.inf
@@ -192,7 +200,10 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
         if chosen_m is not None and specs.violation(chosen_m) == 0.0:
             break  # the Kp step alone met every spec: nothing left to damp
         # Kd phase: raise Kd (Kp fixed) until the overshoot is under the ceiling
-        kds = np.linspace(kd, KD_MAX[loop], RUNGS + 1)[1:]
+        if kd >= kd_hi:
+            note = f"{loop}: Kd is at the top of its range ({kd_hi:g} {kd_range.unit})"
+            break
+        kds = np.linspace(kd, kd_hi, RUNGS + 1)[1:]
         results = evaluate(cfg, loop, np.full(len(kds), kp), kds)
         for g, m in zip(kds, results, strict=True):
             trials.append(Trial(loop, "kd", rnd, kp, float(g), m))
@@ -219,6 +230,14 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
     met = best[0] == 0.0
     if not met and not note:
         note = f"{loop}: specs not met after {MAX_ROUNDS} rounds"
+    if not met:
+        tops = [f"Kp {hi:g} {kp_range.unit}" for t in trials if t.loop == loop and t.kp >= hi]
+        tops += [f"Kd {kd_hi:g} {kd_range.unit}" for t in trials
+                 if t.loop == loop and t.kd >= kd_hi]
+        if tops:
+            reached = ", ".join(dict.fromkeys(tops))
+            note += (f"; the search reached the top of the allowed range ({reached}): "
+                     "the answer may lie outside it")
     return best[1], best[2], met, note
 
 

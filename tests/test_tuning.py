@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -70,8 +71,52 @@ def test_tune_json_contract(capsys):
     t = doc["trials"][0]
     assert set(t) >= {"loop", "phase", "kp", "kd", "metrics"} and t["phase"] == "kp"
     assert set(doc["result"]["heading"]) == {"kp", "kd"}
-    assert main(["tune", "--overshoot", "0"]) == 2
-    assert "overshoot_pct must be a positive" in capsys.readouterr().err
+    assert main(["tune", "--overshoot", "-1"]) == 2
+    assert "overshoot_pct must be a number >= 0" in capsys.readouterr().err
+
+
+def test_overshoot_spec_zero_is_a_valid_request(capsys):
+    """"No overshoot": `tune --overshoot 0` runs, and the result has none."""
+    from app.cli import main
+
+    assert main(["tune", "--set", "plant.model=exact", "--loop", "position", "--overshoot",
+                 "0", "--rise-time", "0.5", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["met"] is True
+    g = doc["result"]["position"]
+    r = simulate(loop_config(with_gains(cfg("plant.model=exact"), "position", g["kp"], g["kd"]),
+                             "position"))
+    assert r.metrics["x"].overshoot_pct == 0.0 and r.metrics["x"].rise_time <= 0.5
+
+
+def test_the_tuner_searches_only_inside_the_limits_table(monkeypatch):
+    """Narrow the table: every trial stays inside, and the tuner says "not met" and why."""
+    from sim import limits
+
+    config = cfg("plant.model=exact", "controller.position.kp=20", "controller.position.kd=0.5")
+    kp, kd = limits.LIMITS["controller.position.kp"], limits.LIMITS["controller.position.kd"]
+    monkeypatch.setitem(limits.LIMITS, "controller.position.kp", replace(kp, hi=40.0))
+    monkeypatch.setitem(limits.LIMITS, "controller.position.kd", replace(kd, hi=1.0))
+    result = tune(config, Specs(rise_time=0.2, overshoot_pct=5.0), "position")
+    assert max(t.kp for t in result.trials) == pytest.approx(40.0)
+    assert max(t.kd for t in result.trials) <= 1.0 + 1e-12
+    assert result.met is False
+    assert any("top of the allowed range (Kp 40 V/m" in m for m in result.messages)
+    # the default table: the ladders end where the sliders do
+    monkeypatch.undo()
+    result = tune(cfg("plant.model=exact"), Specs(rise_time=0.02, overshoot_pct=1.0), "heading")
+    top = limits.LIMITS["controller.heading.kp"].hi
+    assert max(t.kp for t in result.trials) <= top and result.met is False
+
+
+def test_the_stability_map_spans_the_limits_table():
+    from sim.limits import LIMITS
+
+    m = stability_map(cfg("plant.model=exact"), "heading", n=5)
+    assert m.kp[-1] == LIMITS["controller.heading.kp"].hi
+    assert m.kd[-1] == LIMITS["controller.heading.kd"].hi
+    m = stability_map(cfg("plant.model=exact"), "position", n=5)
+    assert m.kp[-1] == LIMITS["controller.position.kp"].hi
 
 
 def test_specs_are_checked():
