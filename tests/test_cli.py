@@ -44,7 +44,19 @@ def test_simulate_open_loop_json(capsys):
     code, out, _ = run(capsys, "simulate", "--open-loop", "--voltages", "3,3,3", "--set",
                        "step.duration=0.5", "--set", "plant.model=exact", "--json")
     assert code == 0
-    assert all(u == [3.0, 3.0, 3.0] for u in json.loads(out)["u"])
+    doc = json.loads(out)
+    assert all(u == [3.0, 3.0, 3.0] for u in doc["u"])
+    assert doc["open_loop"] is True and doc["voltages"] == [3.0, 3.0, 3.0]
+    assert "metrics" not in doc  # no target without a controller
+
+
+def test_simulate_open_loop_text_has_no_target_or_mapping(capsys):
+    """Without a controller the target and the mapping mean nothing: not printed."""
+    code, out, _ = run(capsys, "simulate", "--open-loop", "--voltages", "6,-4,2.5", "--set",
+                       "step.duration=1", "--set", "plant.model=exact")
+    assert code == 0
+    assert "target" not in out and "mapping" not in out and "overshoot" not in out
+    assert "6, -4, 2.5 V held for 1 s" in out and "final" in out and "start" in out
 
 
 def test_simulate_text(capsys):

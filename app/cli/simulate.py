@@ -35,25 +35,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         out = result.to_dict()
         out["model"] = config.plant.model
+        if args.open_loop:  # no controller: no target to measure a response against
+            del out["metrics"]
+            out["open_loop"] = True
+            out["voltages"] = voltages
         print(common.dump(out))
         return 0
     p = result.pose[-1]
-    kind = "open loop" if args.open_loop else "closed loop"
-    print(f"{kind}, plant {config.plant.model}, {config.step.duration:g} s at "
+    if args.open_loop:
+        held = ", ".join(f"{v:g}" for v in voltages)
+        print(f"open loop, plant {config.plant.model}: wheel voltages {held} V held for "
+              f"{config.step.duration:g} s, no controller")
+        print(f"start  {common.pose_text(config.step.start)}")
+        print(f"final  {common.pose_text(p)}")
+        v = result.velocity[-1]
+        print(f"final velocity {v[0]:+.4f} m/s, {v[1]:+.4f} m/s, {v[2]:+.4f} rad/s (world frame)")
+        return 0
+    print(f"closed loop, plant {config.plant.model}, {config.step.duration:g} s at "
           f"{config.controller.rate_hz:g} Hz, mapping {config.controller.mapping}")
     print(f"start  {common.pose_text(config.step.start)}")
     print(f"target {common.pose_text(config.step.target)}")
     print(f"final  {common.pose_text(p)}")
-    if not args.open_loop:
-        print(f"{'axis':6} {'rise':>8} {'settle':>8} {'overshoot':>10} {'peak':>9} "
-              f"{'ss error':>10} {'coupling':>9}  status")
-        for axis, m in result.metrics.items():
-            unit = "rad" if axis == "theta" else "m"
-            print(f"{axis:6} {fmt(m.rise_time, ' s'):>8} {fmt(m.settling_time, ' s'):>8} "
-                  f"{fmt(m.overshoot_pct, ' %'):>10} {fmt(m.peak, ' ' + unit):>9} "
-                  f"{fmt(m.steady_state_error, ' ' + unit):>10} "
-                  f"{fmt(m.coupling, ' ' + unit):>9}  {m.status}")
-        print("stable" if result.stable else "UNSTABLE")
+    print(f"{'axis':6} {'rise':>8} {'settle':>8} {'overshoot':>10} {'peak':>9} "
+          f"{'ss error':>10} {'coupling':>9}  status")
+    for axis, m in result.metrics.items():
+        unit = "rad" if axis == "theta" else "m"
+        print(f"{axis:6} {fmt(m.rise_time, ' s'):>8} {fmt(m.settling_time, ' s'):>8} "
+              f"{fmt(m.overshoot_pct, ' %'):>10} {fmt(m.peak, ' ' + unit):>9} "
+              f"{fmt(m.steady_state_error, ' ' + unit):>10} "
+              f"{fmt(m.coupling, ' ' + unit):>9}  {m.status}")
+    print("stable" if result.stable else "UNSTABLE")
     return 0
 
 
