@@ -27,3 +27,80 @@ def test_the_readme_start_command_names_the_installed_script():
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert "omnituner" in scripts and command.endswith("omnituner serve")
     assert "pip install ." in command
+
+
+def _sh_blocks(heading: str) -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    section = text.split(f"## {heading}", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```sh\n(.*?)\n```", section, re.S)
+
+
+def _commands(block: str) -> list[list[str]]:
+    import shlex
+
+    return [shlex.split(line, comments=True) for line in block.splitlines() if line.strip()]
+
+
+def _run_cli(capsys, argv: list[str]) -> tuple[int, str, str]:
+    from app.cli import main
+
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_every_readme_cli_example_runs_as_the_install_leaves_it(capsys, tmp_path, monkeypatch):
+    """The install makes `.venv/bin/omnituner`; every example calls exactly that script
+    and succeeds (run in-process with the same arguments; `serve` only parses)."""
+    install = _block_after("Run the dashboard")
+    assert install.startswith("python3 -m venv .venv ") and ".venv/bin/pip install ." in install
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("OMNITUNER_PRESETS", str(tmp_path / "presets"))
+    commands = [c for block in _sh_blocks("The command line") for c in _commands(block)]
+    assert len(commands) >= 10
+    for argv in commands:
+        assert argv[0] == ".venv/bin/omnituner", argv
+        if argv[1] == "serve":
+            from app.cli import build_parser
+
+            assert build_parser().parse_args(argv[1:]).port == 8080
+            continue
+        code, out, err = _run_cli(capsys, argv[1:])
+        assert code == 0, (argv, err)
+        if "--json" in argv:
+            import json
+
+            json.loads(out)
+    assert (tmp_path / "preset.h").is_file()
+
+
+def test_the_readme_table1_line_is_what_the_default_robot_produces(capsys):
+    """README's example line comes from the two commands printed under it."""
+    import json
+
+    from sim.tuning import describe_change
+
+    text = (ROOT / "README.md").read_text()
+    line = re.search(r"\*(Kp 60 → 100: rise [^*]+)\*", text.replace("\n", " ")).group(1)
+    line = re.sub(r"\s+", " ", line)
+    blocks = _sh_blocks("Tuning the way the paper does")
+    runs = _commands(blocks[0])
+    assert [a[-1] for a in runs] == ["controller.position.kp=60", "controller.position.kp=100"]
+    metrics = []
+    for argv in runs:
+        assert argv[0] == ".venv/bin/omnituner"
+        code, out, _ = _run_cli(capsys, [*argv[1:], "--json"])
+        assert code == 0
+        m = json.loads(out)["metrics"]["x"]
+        metrics.append({**m, "stable": True})
+    assert describe_change("Kp", 60, 100, *metrics) == line
+
+
+def test_readme_links_stay_inside_the_repository():
+    text = (ROOT / "README.md").read_text()
+    links = re.findall(r"\]\(([^)#]+)\)", text) + re.findall(r"`(\.\./[^`]+)`", text)
+    local = [x for x in links if not x.startswith(("http://", "https://"))]
+    assert "docs/physics.md" in local
+    for link in local:
+        target = (ROOT / link).resolve()
+        assert target.is_relative_to(ROOT) and target.exists(), link
