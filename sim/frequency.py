@@ -6,8 +6,8 @@ with the other loops closed, linearized at the target and sampled like the contr
 
 * Bode: ``|L(e^{jωT})|`` [dB] and its phase [deg] against ω [rad/s] on a log grid up to
   the Nyquist frequency π / T, from python-control's frequency response of the sampled
-  loop (:func:`sim.linear.loop_frequency_response`), with the gain and phase crossovers
-  and the margins python-control reads from that same response.
+  loop (:func:`sim.linear.loop_frd`), with the gain and phase crossovers and the
+  margins of :func:`sim.linear.position_margins`, read from that same response.
 * Nyquist: the same response in the complex plane (ω from the grid's low end to π / T;
   negative frequencies are its mirror image), with the critical point -1.
 * Root locus: the sampled closed loop's poles (z-plane) as the loop's Kp runs from 0 to
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Config
-from .linear import MAP_RANGE, frequency_grid, loop_frequency_response, loop_parts
+from .linear import MAP_RANGE, frequency_grid, loop_frd, loop_parts, position_margins
 
 #: Kp values of the root locus.
 LOCUS_POINTS = 200
@@ -123,24 +123,23 @@ class FrequencyViews:
     locus: RootLocus
 
 
-def margins_of(response) -> LoopMargins:
-    """The margins python-control reads from a frequency response (an FRD)."""
-    import control
-
-    with warnings.catch_warnings():  # control warns when it interpolates an FRD
-        warnings.simplefilter("ignore")
-        gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(response)
+def margins_of(config: Config) -> LoopMargins:
+    """The position loop's margins as :func:`sim.linear.position_margins` reads them from
+    the same frequency response (one computation for the views and ``analyze``)."""
+    m = position_margins(config)
+    gm = m.gain_margin
     gm_db = 20.0 * math.log10(gm) if math.isfinite(gm) and gm > 0 else None
-    return LoopMargins(gain_margin_db=gm_db,
-                       phase_margin_deg=float(pm) if math.isfinite(pm) else None,
-                       gain_crossover=_num(wgc), phase_crossover=_num(wpc))
+    pm = m.phase_margin_deg
+    return LoopMargins(gain_margin_db=gm_db, phase_margin_deg=pm if math.isfinite(pm) else None,
+                       gain_crossover=_num(m.gain_crossover),
+                       phase_crossover=_num(m.phase_crossover))
 
 
 def _response(config: Config):
     omega = frequency_grid(config)
     with warnings.catch_warnings():  # the grid's end sits on Nyquist to round-off
         warnings.simplefilter("ignore")
-        fr = loop_frequency_response(config, omega)
+        fr = loop_frd(config, omega)
     H = np.asarray(fr.complex, dtype=complex).reshape(-1)
     return fr, np.asarray(fr.omega, dtype=float), H
 
@@ -151,7 +150,7 @@ def bode_from(config: Config, fr, omega: np.ndarray, H: np.ndarray,
         mag = 20.0 * np.log10(np.abs(H))
     phase = np.degrees(np.unwrap(np.angle(H)))
     return Bode(omega=_frozen(omega), magnitude_db=_frozen(mag), phase_deg=_frozen(phase),
-                margins=margins or margins_of(fr), nyquist=math.pi * config.controller.rate_hz)
+                margins=margins or margins_of(config), nyquist=math.pi * config.controller.rate_hz)
 
 
 def bode(config: Config) -> Bode:
@@ -163,7 +162,7 @@ def bode(config: Config) -> Bode:
 def nyquist(config: Config) -> Nyquist:
     """The Nyquist curve of the position loop (module docstring)."""
     fr, omega, H = _response(config)
-    return Nyquist(_frozen(omega), _frozen(H.real), _frozen(H.imag), margins_of(fr))
+    return Nyquist(_frozen(omega), _frozen(H.real), _frozen(H.imag), margins_of(config))
 
 
 def root_locus(config: Config, loop: str = "position", kp_max: float | None = None,
@@ -191,7 +190,7 @@ def root_locus(config: Config, loop: str = "position", kp_max: float | None = No
 def frequency_views(config: Config, loop: str = "position") -> FrequencyViews:
     """Bode, Nyquist and root locus at once, from one frequency response."""
     fr, omega, H = _response(config)
-    m = margins_of(fr)
+    m = margins_of(config)
     b = bode_from(config, fr, omega, H, m)
     nq = Nyquist(b.omega, _frozen(H.real), _frozen(H.imag), m)
     return FrequencyViews(bode=b, nyquist=nq, locus=root_locus(config, loop))
