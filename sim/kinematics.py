@@ -10,6 +10,7 @@ forces f is ``Q = P̂(theta)^T f``, so ``B = P̂^T`` maps wheel forces to (F_x, 
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -65,9 +66,15 @@ def condition_number(angles_deg) -> float:
     return math.inf if s[-1] <= 1e-12 * s[0] else float(s[0] / s[-1])
 
 
+@functools.lru_cache(maxsize=256)
+def _layout_condition(angles_deg: tuple[float, ...]) -> float:
+    return condition_number(angles_deg)
+
+
 def check_layout(robot) -> float:
     """Refuse a wheel layout that cannot make every planar motion; returns its condition."""
-    c = condition_number(robot.wheel_angles_deg)
+    # cached: a robust run builds thousands of configs on one layout
+    c = _layout_condition(tuple(float(a) for a in robot.wheel_angles_deg))
     angles = ", ".join(f"{a:g}" for a in robot.wheel_angles_deg)
     if not math.isfinite(c):
         raise SingularLayoutError(

@@ -76,7 +76,7 @@ class ModelPlant:
     """The ``exact`` or ``paper`` model, integrated with RK4, on floats or arrays."""
 
     def __init__(self, config: Config, backend: Backend = SCALAR, start: Any = None,
-                 model: str | None = None) -> None:
+                 model: str | None = None, steps: int | None = None) -> None:
         self.b = backend
         self.model = model or ("exact" if config.plant.model == "pymunk" else config.plant.model)
         r = config.robot
@@ -90,7 +90,7 @@ class ModelPlant:
         self.alpha, self.beta = config.motor.alpha, config.motor.beta
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
-        self.steps = rk4_steps(config)
+        self.steps = rk4_steps(config) if steps is None else int(steps)  # RK4 steps per period
         self.h = config.controller.period / self.steps
         x0, y0, t0 = config.step.start if start is None else start
         zero = 0.0 * x0

@@ -27,11 +27,14 @@ import numpy as np
 
 from .config import Config, with_gains
 from .errors import ConfigError
-from .metrics import batch_axis_metrics
+from .limits import gain_limits
+from .metrics import AxisMetrics, batch_axis_metrics
+from .robust import RobustSample, Sampled, run_rows, samples_of, worst_of
 from .simulate import simulate_batch
 
 LOOPS = ("position", "heading")
-#: Upper ends of the gain ladders [V/m, V s/m] and [V/rad, V s/rad].
+#: Ends of the gain ladders [V/m, V s/m] and [V/rad, V s/rad], inside the ranges of
+#: :mod:`sim.limits` (:func:`ladder_range` clips them to it).
 KP_RANGE = {"position": (2.0, 600.0), "heading": (0.2, 120.0)}
 KD_MAX = {"position": 40.0, "heading": 6.0}
 RUNGS = 40
@@ -89,9 +92,11 @@ class TuneResult:
     loop_met: dict[str, bool]
     config: Config  # the input config with the tuned gains
     messages: tuple[str, ...]
+    #: robust tuning: the tuned config's step on every sample of the box, and its worst case
+    robust: RobustReport | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "trials": [t.to_dict() for t in self.trials],
             "result": {loop: {"kp": kp, "kd": kd} for loop, (kp, kd) in self.gains.items()},
             "met": self.met,
@@ -99,6 +104,36 @@ class TuneResult:
             "messages": list(self.messages),
             "model": "paper" if self.config.plant.model == "paper" else "exact",
         }
+        if self.robust is not None:
+            out["robust"] = self.robust.to_dict()
+        return out
+
+
+@dataclass(frozen=True)
+class RobustReport:
+    """Every sample of a robust tuning's box with the tuned gains, on the steps the
+    specs were judged on: x and y from the position loop's step, θ from the heading
+    loop's (:func:`loop_config`); a sample is stable when both steps are."""
+
+    samples: tuple[RobustSample, ...]
+    worst: dict[str, AxisMetrics]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"samples": [s.to_dict() for s in self.samples],
+                "worst": {a: m.to_dict() for a, m in self.worst.items()},
+                "steps": "x, y: the position loop's step; theta: the heading loop's step"}
+
+
+def robust_report(config: Config, sampled: Sampled) -> RobustReport:
+    """:class:`RobustReport` of ``config`` over the samples of ``sampled``."""
+    runs = {loop: samples_of(sampled, run_rows(loop_config(config, loop), sampled.box.keys,
+                                               sampled.values, executor=sampled.executor))
+            for loop in LOOPS}
+    samples = tuple(
+        RobustSample(p.values, {"x": p.metrics["x"], "y": p.metrics["y"],
+                                "theta": h.metrics["theta"]}, p.stable and h.stable)
+        for p, h in zip(runs["position"], runs["heading"], strict=True))
+    return RobustReport(samples, worst_of(samples))
 
 
 # --- evaluation ----------------------------------------------------------------------
@@ -126,26 +161,63 @@ def _axes(config: Config, loop: str) -> list[int]:
     return [j for j in (0, 1) if abs(t[j] - s[j]) > 1e-9]
 
 
-def evaluate(config: Config, loop: str, kp, kd) -> list[dict[str, Any]]:
-    """Worst-axis metrics of ``loop``'s step for each (kp, kd) pair (batch, exact model)."""
-    kp = np.atleast_1d(np.asarray(kp, dtype=float))
-    kd = np.broadcast_to(np.asarray(kd, dtype=float), kp.shape)
-    batch = simulate_batch(config, {f"{loop}.kp": kp, f"{loop}.kd": kd})
-    per_axis = [batch.metrics[("x", "y", "theta")[j]] for j in _axes(config, loop)]
+def _loop_metrics(metrics: dict[str, dict[str, np.ndarray]], stable: np.ndarray,
+                  axes: list[int]) -> list[dict[str, Any]]:
+    """Worst-axis metrics of each row of a batch (the axes of one loop's step)."""
+    per_axis = [metrics[("x", "y", "theta")[j]] for j in axes]
     out = []
-    for i in range(len(kp)):
+    for i in range(len(stable)):
         statuses = [m["status"][i] for m in per_axis]
 
         def worst(key: str, i: int = i) -> float | None:
             vals = [float(m[key][i]) for m in per_axis]
             return None if any(math.isnan(v) for v in vals) else max(vals)
 
-        stable = bool(batch.stable[i])
+        ok = bool(stable[i])
         out.append({"rise_time": worst("rise_time"), "settling_time": worst("settling_time"),
-                    "overshoot_pct": worst("overshoot_pct"), "stable": stable,
-                    "status": "unstable" if not stable else
+                    "overshoot_pct": worst("overshoot_pct"), "stable": ok,
+                    "status": "unstable" if not ok else
                     next((s for s in statuses if s != "ok"), "ok")})
     return out
+
+
+_SEVERITY = {"ok": 0, "no step": 0, "did not settle": 1, "did not rise": 2, "unstable": 3}
+
+
+def worst_case(ms: list[dict[str, Any]]) -> dict[str, Any]:
+    """One trial judged by its worst sample: the slowest rise and settling and the
+    largest overshoot (None when any sample never got there), stable only if all are.
+    Its spec violation is 0 exactly when every sample meets every spec."""
+
+    def most(key: str) -> float | None:
+        vals = [m[key] for m in ms]
+        return None if any(v is None for v in vals) else max(vals)
+
+    stable = all(m["stable"] for m in ms)
+    return {"rise_time": most("rise_time"), "settling_time": most("settling_time"),
+            "overshoot_pct": most("overshoot_pct"), "stable": stable,
+            "status": max((m["status"] for m in ms), key=lambda s: _SEVERITY.get(s, 0))}
+
+
+def evaluate(config: Config, loop: str, kp, kd, sampled: Sampled | None = None
+             ) -> list[dict[str, Any]]:
+    """Worst-axis metrics of ``loop``'s step for each (kp, kd) pair (batch, exact model).
+
+    With ``sampled`` (an uncertainty box and its samples) each pair runs on every
+    sample, on the box's executor, and is judged by its worst case (:func:`worst_case`).
+    """
+    kp = np.atleast_1d(np.asarray(kp, dtype=float))
+    kd = np.broadcast_to(np.asarray(kd, dtype=float), kp.shape)
+    if sampled is None:
+        batch = simulate_batch(config, {f"{loop}.kp": kp, f"{loop}.kd": kd})
+        return _loop_metrics(batch.metrics, batch.stable, _axes(config, loop))
+    S = len(sampled)
+    values = np.tile(sampled.values, (len(kp), 1))  # gain-major: row g * S + s
+    res = run_rows(config, sampled.box.keys, values,
+                   {f"{loop}.kp": np.repeat(kp, S), f"{loop}.kd": np.repeat(kd, S)},
+                   executor=sampled.executor)
+    rows = _loop_metrics(res.metrics, res.stable, _axes(config, loop))
+    return [worst_case(rows[g * S:(g + 1) * S]) for g in range(len(kp))]
 
 
 # --- the procedure -------------------------------------------------------------------
@@ -156,11 +228,18 @@ def _runaway(specs: Specs) -> float:
     return max(4.0 * specs.overshoot_pct, 60.0)
 
 
-def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
-               progress: Callable[[str, int, str], None] | None = None) -> tuple[
-        float, float, bool, str]:
-    cfg = loop_config(config, loop)
+def ladder_range(loop: str) -> tuple[float, float, float]:
+    """(lowest Kp, highest Kp, highest Kd) the procedure tries, within the gain limits."""
+    kp_lim, kd_lim = gain_limits(loop)
     lo, hi = KP_RANGE[loop]
+    return max(lo, kp_lim.lo), min(hi, kp_lim.hi), min(KD_MAX[loop], kd_lim.hi)
+
+
+def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
+               progress: Callable[[str, int, str], None] | None = None,
+               sampled: Sampled | None = None) -> tuple[float, float, bool, str]:
+    cfg = loop_config(config, loop)
+    lo, hi, kd_max = ladder_range(loop)
     kp, kd = lo, 0.0  # the paper's start: derivative action removed
     best: tuple[float, float, float] | None = None  # (violation, kp, kd)
     last_violation = math.inf
@@ -170,7 +249,7 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
         ladder = np.geomspace(max(kp, lo), hi, RUNGS)
         if rnd > 1:
             ladder = ladder[1:]
-        results = evaluate(cfg, loop, ladder, kd)
+        results = evaluate(cfg, loop, ladder, kd, sampled)
         chosen = kp if rnd > 1 else None
         chosen_m: dict[str, Any] | None = None
         for g, m in zip(ladder, results, strict=True):
@@ -192,8 +271,8 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
         if chosen_m is not None and specs.violation(chosen_m) == 0.0:
             break  # the Kp step alone met every spec: nothing left to damp
         # Kd phase: raise Kd (Kp fixed) until the overshoot is under the ceiling
-        kds = np.linspace(kd, KD_MAX[loop], RUNGS + 1)[1:]
-        results = evaluate(cfg, loop, np.full(len(kds), kp), kds)
+        kds = np.linspace(kd, kd_max, RUNGS + 1)[1:]
+        results = evaluate(cfg, loop, np.full(len(kds), kp), kds, sampled)
         for g, m in zip(kds, results, strict=True):
             trials.append(Trial(loop, "kd", rnd, kp, float(g), m))
             v = specs.violation(m)
@@ -223,15 +302,24 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
 
 
 def tune(config: Config, specs: Specs, loop: str = "both",
-         progress: Callable[[float, str], None] | None = None) -> TuneResult:
+         progress: Callable[[float, str], None] | None = None,
+         sampled: Sampled | None = None) -> TuneResult:
     """Run the paper's Kp-then-Kd procedure on ``loop`` ("position", "heading", "both").
 
     ``progress(fraction, text)`` is called after each phase (fraction of the most
-    phases the procedure can take; the last call is 1.0).
+    phases the procedure can take; the last call is 1.0). With ``sampled`` (a box and
+    its samples, :func:`sim.robust.sample_box`) every trial is judged by its worst
+    sample, and "met" means every sample meets every spec.
     """
     if loop not in (*LOOPS, "both"):
         raise ConfigError(f"loop must be position, heading or both (got {loop!r})")
     loops = LOOPS if loop == "both" else (loop,)
+    if sampled is not None:
+        for name in loops:
+            for key in (f"controller.{name}.kp", f"controller.{name}.kd"):
+                if key in sampled.box.keys:
+                    raise ConfigError(f"--vary {key}: the tuner chooses that gain; "
+                                      f"vary something else")
     trials: list[Trial] = []
     gains, loop_met, notes = {}, {}, []
     current = config
@@ -244,7 +332,7 @@ def tune(config: Config, specs: Specs, loop: str = "both",
             progress(min(done[0] / total, 0.99), f"{name} loop, round {rnd}: {phase} step done")
 
     for i, name in enumerate(loops):
-        kp, kd, met, note = _tune_loop(current, name, specs, trials, step)
+        kp, kd, met, note = _tune_loop(current, name, specs, trials, step, sampled)
         done[0] = (i + 1) * MAX_ROUNDS * 2
         gains[name] = (kp, kd)
         loop_met[name] = met
@@ -252,10 +340,17 @@ def tune(config: Config, specs: Specs, loop: str = "both",
             notes.append(note)
         current = with_gains(current, name, kp, kd)
     met = all(loop_met.values())
-    notes.append("specs met" if met else "specs NOT met: the result is the best trial")
+    report = None
+    if sampled is not None:
+        report = robust_report(current, sampled)
+        notes.append(f"judged by the worst of {len(sampled)} samples "
+                     f"({sampled.corners} corners)")
+    notes.append(("specs met" if met else "specs NOT met: the result is the best trial")
+                 + (" at every sample" if met and sampled is not None else "")
+                 + (" (the best worst case)" if not met and sampled is not None else ""))
     if progress is not None:
         progress(1.0, notes[-1])
-    return TuneResult(tuple(trials), gains, met, loop_met, current, tuple(notes))
+    return TuneResult(tuple(trials), gains, met, loop_met, current, tuple(notes), report)
 
 
 # --- sweeps --------------------------------------------------------------------------

@@ -13,11 +13,11 @@ from collections.abc import Sequence
 
 from sim.errors import OmnitunerError
 
-from . import analyze, kinematics, preset, runout, serve, simulate, tune
+from . import analyze, kinematics, perfmap, preset, robust, runout, serve, simulate, tune
 from .common import EXIT_USAGE, Parser
 
 #: The command modules, in the order ``omnituner --help`` lists them.
-COMMANDS = (kinematics, simulate, runout, tune, analyze, preset, serve)
+COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, preset, serve)
 
 
 def build_parser() -> argparse.ArgumentParser:

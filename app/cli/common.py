@@ -64,3 +64,55 @@ def fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
 
 def pose_text(p: Sequence[float]) -> str:
     return f"x {p[0]:+.4f} m  y {p[1]:+.4f} m  theta {p[2]:+.4f} rad"
+
+
+# --- uncertainty boxes and executors (robust, tune --robust, map --robust) ----------
+
+
+def add_executor_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--executor", choices=("local", "serial", "dask"), default="local",
+                   help="where the batch runs: local worker processes, one per core "
+                   "(default), serial (this process only), or dask")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="with --executor dask: an existing scheduler, e.g. tcp://HOST:8786 "
+                   "(default: start a local Dask cluster)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of local or a started Dask cluster (default: cores)")
+
+
+def add_box_args(p: argparse.ArgumentParser, samples: int = 16) -> None:
+    """``--vary``, ``--samples``, ``--seed`` and the executor arguments."""
+    p.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI",
+                   help="vary a numeric config key over LO..HI, e.g. motor.u_max=10.8:12.6 "
+                   "(repeatable; integer keys take whole values)")
+    p.add_argument("--samples", type=int, default=samples, metavar="N",
+                   help=f"Latin-hypercube samples besides the corners (default {samples})")
+    p.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube")
+    add_executor_args(p)
+
+
+def executor_from(args: argparse.Namespace):
+    from sim.executors import make_executor
+
+    return make_executor(args.executor, args.scheduler, args.workers)
+
+
+def sampled_from(args: argparse.Namespace, config, executor):
+    """The box of ``--vary`` sampled by ``--samples``/``--seed``, on ``executor``."""
+    from sim.robust import Box, parse_vary, sample_box
+
+    box = Box(tuple(parse_vary(v, config) for v in args.vary))
+    return sample_box(config, box, args.samples, args.seed, executor)
+
+
+def axis_table(rows: dict[str, Any]) -> list[str]:
+    """Lines of a per-axis metrics table; ``rows`` maps a label to {axis: AxisMetrics}."""
+    lines = [f"{'':10} {'axis':6} {'rise':>8} {'settle':>8} {'overshoot':>10} "
+             f"{'coupling':>9}  status"]
+    for label, metrics in rows.items():
+        for axis, m in metrics.items():
+            unit = " rad" if axis == "theta" else " m"
+            lines.append(f"{label:10} {axis:6} {fmt(m.rise_time, ' s'):>8} "
+                         f"{fmt(m.settling_time, ' s'):>8} {fmt(m.overshoot_pct, ' %'):>10} "
+                         f"{fmt(m.coupling, unit):>9}  {m.status}")
+    return lines

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from sim.errors import OmnitunerError
+
 from . import common
 from .common import fmt
 
@@ -14,7 +16,18 @@ def cmd_tune(args: argparse.Namespace) -> int:
     config = common.config_from(args)
     specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
                   settling_time=args.settling_time)
-    result = tune(config, specs, args.loop)
+    if args.robust:
+        if not args.vary:
+            raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI, "
+                                 "e.g. --vary motor.u_max=10.8:12.6")
+        common.sampled_from(args, config, None)  # every flag checked before workers start
+        with common.executor_from(args) as executor:
+            result = tune(config, specs, args.loop,
+                          sampled=common.sampled_from(args, config, executor))
+    else:
+        if args.vary or args.scheduler or args.executor != "local":
+            raise OmnitunerError("--vary, --executor and --scheduler need --robust")
+        result = tune(config, specs, args.loop)
     if args.json:
         print(common.dump(result.to_dict()))
         return 0
@@ -29,6 +42,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     for loop, (kp, kd) in result.gains.items():
         print(f"{loop}: Kp {kp:.4g}, Kd {kd:.4g} ({'met' if result.loop_met[loop] else 'NOT met'})")
     print("; ".join(result.messages))
+    if result.robust is not None:
+        print("worst case over the box (x, y: the position step; theta: the heading step):")
+        print("\n".join(common.axis_table({"worst": result.robust.worst})))
     return 0
 
 
@@ -39,5 +55,8 @@ def register(sub) -> None:
     p.add_argument("--rise-time", type=float, default=0.5, help="target rise time [s]")
     p.add_argument("--overshoot", type=float, default=10.0, help="overshoot ceiling [%%]")
     p.add_argument("--settling-time", type=float, default=None, help="settling target [s]")
+    p.add_argument("--robust", action="store_true",
+                   help="judge each trial by its worst sample over the --vary box")
+    common.add_box_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_tune)

@@ -1,0 +1,84 @@
+"""``omnituner map``: the nonlinear Kp-Kd performance map of one loop."""
+
+from __future__ import annotations
+
+import argparse
+
+from sim.errors import OmnitunerError
+
+from . import common
+
+
+def _range(text: str | None, flag: str) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    lo, sep, hi = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return float(lo), float(hi)
+    except ValueError:
+        raise OmnitunerError(f"{flag} must look like LO:HI, e.g. 0:200 (got {text!r})") from None
+
+
+#: Characters of the text map: meets the specs, stable, unstable.
+MEETS, STABLE, UNSTABLE = "#", ".", "x"
+
+
+def cmd_map(args: argparse.Namespace) -> int:
+    from sim.perfmap import performance_map
+    from sim.tuning import Specs
+
+    config = common.config_from(args)
+    specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
+                  settling_time=args.settling_time)
+    kp_range, kd_range = _range(args.kp_range, "--kp-range"), _range(args.kd_range, "--kd-range")
+    if args.robust and not args.vary:
+        raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI")
+    if args.vary and not args.robust:
+        raise OmnitunerError("--vary needs --robust")
+    if args.robust:
+        common.sampled_from(args, config, None)  # every flag checked before workers start
+    with common.executor_from(args) as executor:
+        sampled = common.sampled_from(args, config, executor) if args.robust else None
+        result = performance_map(config, args.loop, args.n, specs, kp_range, kd_range,
+                                 sampled=sampled, executor=executor)
+    if args.json:
+        print(common.dump(result.to_dict()))
+        return 0
+    unit = "m" if args.loop == "position" else "rad"
+    kind = (f"worst case of {result.samples} samples" if args.robust else "nominal")
+    print(f"{args.loop} loop, {args.n} x {args.n} cells, {kind}, {result.model} model: "
+          f"Kp {result.kp[0]:g}..{result.kp[-1]:g} V/{unit} (columns), "
+          f"Kd {result.kd[0]:g}..{result.kd[-1]:g} V s/{unit} (rows, top = highest)")
+    meets = result.meets
+    ci, cj = result.nearest(*result.current)
+    for i in range(len(result.kd) - 1, -1, -1):
+        row = "".join("@" if (i, j) == (ci, cj) else MEETS if meets[i, j]
+                      else STABLE if result.stable[i, j] else UNSTABLE
+                      for j in range(len(result.kp)))
+        print(f"{result.kd[i]:8.3g} {row}")
+    print(f"{MEETS} meets rise <= {specs.rise_time:g} s and overshoot <= "
+          f"{specs.overshoot_pct:g} %, {STABLE} stable, {UNSTABLE} unstable, @ the current "
+          f"gains (Kp {result.current[0]:g}, Kd {result.current[1]:g})")
+    print(f"{int(meets.sum())} of {meets.size} cells meet the specs")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("map", help="the nonlinear Kp-Kd performance map (full simulations)")
+    common.add_config_args(p)
+    p.add_argument("--loop", choices=("position", "heading"), default="position")
+    p.add_argument("--n", type=int, default=40, help="cells along each axis (default 40)")
+    p.add_argument("--kp-range", default=None, metavar="LO:HI",
+                   help="Kp span (default: the gain limits)")
+    p.add_argument("--kd-range", default=None, metavar="LO:HI",
+                   help="Kd span (default: the gain limits)")
+    p.add_argument("--rise-time", type=float, default=0.5, help="target rise time [s]")
+    p.add_argument("--overshoot", type=float, default=10.0, help="overshoot ceiling [%%]")
+    p.add_argument("--settling-time", type=float, default=None, help="settling target [s]")
+    p.add_argument("--robust", action="store_true",
+                   help="each cell's worst case over the --vary box")
+    common.add_box_args(p)
+    common.add_json_arg(p)
+    p.set_defaults(func=cmd_map)

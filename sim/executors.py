@@ -1,0 +1,144 @@
+"""Where the chunks of a big batch run: this process, local worker processes, or Dask.
+
+A chunk is a picklable, pure function call (``fn(item)`` with ``fn`` importable by
+name), so the result of a chunk does not depend on where it runs, and the caller
+splits its work into chunks that depend only on the work itself, never on the
+executor or the number of workers. Every executor therefore gives bit-identical
+results, in the order of the items.
+
+* :class:`SerialExecutor` (``serial``): this process, one chunk after another.
+* :class:`LocalExecutor` (``local``, the default): this process split over local worker
+  processes, one per core; the pool is started on first use and kept for the life of
+  the executor.
+* :class:`DaskExecutor` (``dask``): an existing ``distributed`` cluster at
+  ``scheduler`` (e.g. ``tcp://HOST:8786``), or without one a local Dask cluster started
+  for the run. The workers must be able to import omnituner's ``sim`` package.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from .errors import OmnitunerError
+
+EXECUTORS = ("local", "serial", "dask")
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+DASK_CONNECT_TIMEOUT = 10.0
+
+
+class ExecutorError(OmnitunerError):
+    """An executor cannot be started or reached (bad name, no Dask, no scheduler)."""
+
+
+class SerialExecutor:
+    """Every chunk in this process, in order."""
+
+    name = "serial"
+    workers = 1
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+        return [fn(item) for item in items]
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    # fork is instant and inherits the imported modules, but is unsafe once threads run
+    # (a server, a GUI); then start clean interpreters instead
+    if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
+
+
+class LocalExecutor(SerialExecutor):
+    """Chunks over local worker processes (default: one per core)."""
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self._pool: ProcessPoolExecutor | None = None
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+        if self.workers == 1 or len(items) <= 1:
+            return [fn(item) for item in items]
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context())
+        return list(self._pool.map(fn, items))
+
+    def close(self) -> None:
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor(SerialExecutor):
+    """Chunks on a Dask ``distributed`` cluster: ``scheduler`` or a local one."""
+
+    name = "dask"
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ExecutorError("the dask executor needs dask[distributed]: "
+                                "pip install 'omnituner[dask]'") from None
+        self.scheduler = scheduler
+        self._cluster = None
+        try:
+            if scheduler:
+                self._client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT)
+            else:
+                n = max(1, int(workers or os.cpu_count() or 1))
+                self._cluster = LocalCluster(n_workers=n, threads_per_worker=1,
+                                             processes=True, dashboard_address=None)
+                self._client = Client(self._cluster)
+        except (OSError, TimeoutError) as exc:
+            self.close()
+            where = scheduler or "a local Dask cluster"
+            raise ExecutorError(f"cannot reach {where}: {exc}".splitlines()[0]) from None
+        self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+        if not items:
+            return []
+        # pure=False: the same item twice is still run (and each chunk is tiny to hash)
+        futures = self._client.map(fn, list(items), pure=False)
+        return self._client.gather(futures)
+
+    def close(self) -> None:
+        client = getattr(self, "_client", None)
+        if client is not None:
+            client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+
+def make_executor(name: str = "local", scheduler: str | None = None,
+                  workers: int | None = None) -> SerialExecutor:
+    """The executor ``name`` ("local", "serial" or "dask"); ``scheduler`` is for dask."""
+    if name not in EXECUTORS:
+        raise ExecutorError(f"executor must be one of {', '.join(EXECUTORS)} (got {name!r})")
+    if scheduler and name != "dask":
+        raise ExecutorError("--scheduler needs --executor dask")
+    if workers is not None and (workers < 1):
+        raise ExecutorError(f"workers must be at least 1 (got {workers})")
+    if name == "serial":
+        return SerialExecutor()
+    if name == "local":
+        return LocalExecutor(workers)
+    return DaskExecutor(scheduler, workers)
