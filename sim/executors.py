@@ -103,7 +103,7 @@ class DaskExecutor(SerialExecutor):
             else:
                 n = max(1, int(workers or os.cpu_count() or 1))
                 self._cluster = LocalCluster(n_workers=n, threads_per_worker=1,
-                                             processes=True, dashboard_address=None)
+                                             processes=True, dashboard_address=":0")
                 self._client = Client(self._cluster)
         except (OSError, TimeoutError) as exc:
             self.close()

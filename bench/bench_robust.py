@@ -1,0 +1,103 @@
+"""Benchmark of robustness (issue 11, "Speed"): maps, robust tuning, executors.
+
+On robopersia-2005 (the batch runs its ``exact`` model), medians over interleaved repeats:
+
+* the 40 x 40 nominal performance map of the position loop (target <= 1 s), in this
+  process and on local worker processes;
+* robust tuning of both loops over battery 10.8-12.6 V, mass 2.5-3.5 kg, latency 0-2
+  frames: 8 corners + 16 samples, rise 0.7 s, overshoot 10 % (target <= 10 s);
+* ``robust`` with 10,000 samples over the same box on one process, on local worker
+  processes (one per core) and on a 2-worker local Dask cluster, side by side; the
+  ratios are to the one-process run. Dask's time includes sending the chunks and
+  gathering the traces; starting the cluster is reported on its own.
+
+    python bench/bench_robust.py [--repeats 5] [--big-repeats 3] [--samples 10000] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from _timing import interleaved_medians  # noqa: E402
+
+from sim import load_preset  # noqa: E402
+from sim.executors import DaskExecutor, LocalExecutor, SerialExecutor  # noqa: E402
+from sim.perfmap import performance_map  # noqa: E402
+from sim.robust import Box, parse_vary, robust, sample_box  # noqa: E402
+from sim.tuning import Specs, tune  # noqa: E402
+
+BOX = ("motor.u_max=10.8:12.6", "robot.mass=2.5:3.5", "plant.camera_latency=0:2")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--big-repeats", type=int, default=3)
+    ap.add_argument("--samples", type=int, default=10_000)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    config = load_preset("robopersia-2005")
+    box = Box(tuple(parse_vary(t, config) for t in BOX))
+    specs = Specs(rise_time=0.7, overshoot_pct=10.0)
+    serial, local = SerialExecutor(), LocalExecutor()
+    t0 = time.perf_counter()
+    dask = DaskExecutor(workers=2)
+    dask_start = time.perf_counter() - t0
+    try:
+        fast = interleaved_medians({
+            "map_40_serial": lambda: performance_map(config, executor=serial),
+            "map_40_local": lambda: performance_map(config, executor=local),
+            "tune_serial": lambda: tune(config, specs, "both",
+                                        sampled=sample_box(config, box, 16, 0, serial)),
+            "tune_local": lambda: tune(config, specs, "both",
+                                       sampled=sample_box(config, box, 16, 0, local)),
+        }, args.repeats)
+        n = args.samples
+        big = interleaved_medians({
+            f"robust_{name}": (lambda ex=ex: robust(config, sample_box(config, box, n, 0, ex)))
+            for name, ex in (("serial", serial), ("local", local), ("dask", dask))
+        }, args.big_repeats)
+    finally:
+        local.close()
+        dask.close()
+    met = tune(config, specs, "both", sampled=sample_box(config, box, 16, 0)).met
+    rows = n + len(box.corners())
+    rate = {k: rows / v for k, v in big.items()}
+    out = {**{f"{k}_s": v for k, v in {**fast, **big}.items()},
+           **{f"{k}_per_s": r for k, r in rate.items()},
+           "local_vs_serial": rate["robust_local"] / rate["robust_serial"],
+           "dask_vs_serial": rate["robust_dask"] / rate["robust_serial"],
+           "dask_start_s": dask_start, "local_workers": local.workers,
+           "cores": os.cpu_count(), "robust_tune_met": met, "samples": rows,
+           "repeats": args.repeats, "big_repeats": args.big_repeats,
+           "load_avg_1min": os.getloadavg()[0]}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"medians of {args.repeats} (maps, tuning) and {args.big_repeats} (robust runs); "
+          f"{os.cpu_count()} cores, load average {out['load_avg_1min']:.1f}")
+    print(f"  40 x 40 nominal map, one process     {fast['map_40_serial']:7.3f} s   "
+          "target <= 1 s")
+    print(f"  40 x 40 nominal map, local processes {fast['map_40_local']:7.3f} s")
+    print(f"  robust tuning 8 + 16, one process    {fast['tune_serial']:7.3f} s   "
+          f"target <= 10 s (met: {met})")
+    print(f"  robust tuning 8 + 16, local          {fast['tune_local']:7.3f} s")
+    print(f"  robust, {rows} samples:")
+    for name, label in (("serial", "one process"), ("local", f"local x{local.workers}"),
+                        ("dask", "Dask, 2 workers")):
+        k = f"robust_{name}"
+        print(f"    {label:16} {big[k]:7.2f} s  {rate[k]:8.0f} samples/s  "
+              f"{rate[k] / rate['robust_serial']:5.2f}x one process")
+    print(f"  (starting the 2-worker Dask cluster: {dask_start:.2f} s, not in its time)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
