@@ -26,11 +26,13 @@ from sim.simulate import SimResult, simulate
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
 from .panels.motor import MotorPanel
+from .panels.perfmap import PerfMapPanel
 from .panels.plant import PlantPanel
 from .panels.presets import PresetsPanel
 from .panels.robot import RobotPanel
 from .panels.step import StepPanel
 from .panels.tune import TuneHooks, TunePanel
+from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
 from .views.plots import SECONDS, axis_plot, runout_plot, voltage_plot
 from .views.scene import RobotScene
 from .views.tables import metrics_table, status_line
@@ -86,6 +88,12 @@ class TuningSession:
         self.plant = PlantPanel(gui, self.changed)
         self.step = StepPanel(gui, self.changed)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
+        self.envelope = None  # sim.robust.RobustResult over the Uncertainty box, or None
+        self.uncertainty = UncertaintyPanel(gui, lambda: self.envelopes.schedule(),
+                                            self._config_now)
+        self.envelopes = EnvelopeRunner(self.build_config, self.uncertainty.value,
+                                        self._deliver_envelope, self._envelope_failed,
+                                        self.offload, name=f"envelope-{client.client_id}")
 
         self._build_plots(gui)
         self.scene = RobotScene(client.scene, self._target_dropped)
@@ -131,12 +139,17 @@ class TuningSession:
                 build_config=self.build_config,
                 current_result=lambda: self.current.result if self.current else None,
                 refresh=self.refresh, set_gains=self.set_gains, apply_gains=self.apply_gains,
-                set_ghosts=self.set_ghosts, lock_kd=self.controller.lock_kd),
+                set_ghosts=self.set_ghosts, lock_kd=self.controller.lock_kd,
+                uncertainty=self.uncertainty.value, offload=self.offload),
                 name=f"tuner-{cid}")
             for loop in ("position", "heading"):
                 self.controller.kd_handle(loop).on_update(
                     lambda _e, loop=loop: self.tune.kd_changed(
                         loop, float(self.controller.kd_handle(loop).value)))
+        with self.panel.add_tab("Map", viser.Icon.GRID_DOTS):
+            self.perfmap = PerfMapPanel(gui, self.build_config, self.tune.specs,
+                                        self.uncertainty.value, self.set_gains,
+                                        self.client.atomic, self.offload, name=f"map-{cid}")
         with self.panel.add_tab("Analysis", viser.Icon.CHART_DOTS):
             self.analysis = AnalysisPanel(gui, self.build_config, self.client.atomic,
                                           self.offload, name=f"analysis-{cid}")
@@ -201,6 +214,39 @@ class TuningSession:
             self._show_error(str(exc))
             return
         self.worker.submit((seq, config))
+        self.envelopes.schedule()
+
+    def _config_now(self) -> Config:
+        """The settings on the page, or the last good ones while they are invalid."""
+        try:
+            return self.build_config()
+        except OmnitunerError:
+            return self.current.config if self.current is not None else self.preset_config
+
+    # -- the envelope over the Uncertainty box ------------------------------------------
+    def _deliver_envelope(self, result) -> None:
+        if result is None and self.envelope is None:
+            self.uncertainty.show_status("No uncertainty: the plots show the nominal "
+                                         "response only.")
+            return
+        self.envelope = result
+        if result is None:
+            self.uncertainty.show_status("No uncertainty: the plots show the nominal "
+                                         "response only.")
+        else:
+            n = len(result.samples)
+            bad = sum(not s.stable for s in result.samples)
+            w = result.worst["x"]
+            over = "–" if w.overshoot_pct is None else f"{w.overshoot_pct:.3g} %"
+            self.uncertainty.show_status(
+                f"{n} samples ({result.corners} corners + {n - result.corners} Latin "
+                f"hypercube), {result.model} model: bands min-max and 10-90 % on the plots; "
+                f"worst x overshoot {over}"
+                + (f"; {bad} UNSTABLE" if bad else "; every sample stable") + ".", not bad)
+        self.refresh()
+
+    def _envelope_failed(self, message: str) -> None:
+        self.uncertainty.show_status(message, False)
 
     def _use_catalogue(self) -> None:
         try:
@@ -312,13 +358,16 @@ class TuningSession:
         result = view.result
         ref = self.reference.result if self.reference is not None else None
         ghosts = tuple(self.ghosts)
+        env = self.envelope
         with self.client.atomic():
             self.status.content = status_line(result, self.error)
-            self.metrics.content = metrics_table(result, ref)
+            self.metrics.content = metrics_table(result, ref,
+                                                 env.worst if env is not None else None)
             # uPlot rebuilds a chart whose series change: only send series when they do
             for axis, handle in self.axis_plots.items():
                 spec = self.tune.spec_lines(result.config, axis)
-                _update_plot(handle, axis_plot(result, axis, ref, spec, ghosts))
+                _update_plot(handle, axis_plot(result, axis, ref, spec, ghosts,
+                                               env.envelope[axis] if env is not None else None))
             _update_plot(self.voltage_plot, voltage_plot(result))
             _update_plot(self.runout_plot, runout_plot(result.config.robot))
             self.runout_note.content = self._runout_text(result.config)
@@ -332,6 +381,8 @@ class TuningSession:
         self.worker.close()
         self.ref_worker.close()
         self.tune.close()
+        self.envelopes.close()
+        self.perfmap.close()
         self.analysis.close()
         self.scene.close()
 
@@ -339,6 +390,8 @@ class TuningSession:
 def _update_plot(handle, plot) -> None:
     if tuple(handle.series) != tuple(plot.series):
         handle.series = plot.series
+    if tuple(handle.bands or ()) != tuple(plot.bands):
+        handle.bands = plot.bands or None
     if not _same_data(handle.data, plot.data):
         handle.data = plot.data
 

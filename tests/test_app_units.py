@@ -71,7 +71,8 @@ def test_plot_series_hold_no_nan_where_shown():
     for axis in ("x", "y", "theta"):
         p = axis_plot(r, axis, ref, spec=(0.45, 0.55), ghosts=(Ghost("trial", ref.t, ref.pose),))
         _finite_shown(p)
-        assert len(p.data) == len(p.series) == 7
+        assert len(p.data) == len(p.series) == 7 + 4  # 4 envelope edges, hidden here
+        assert p.bands == ()
     _finite_shown(voltage_plot(r))
 
 
@@ -122,3 +123,27 @@ def test_images_have_the_expected_shapes_and_marks():
     pol = polar_image([(np.arange(24) * 15.0, np.full(24, 5.0), (31, 119, 180))], 10.0)
     assert pol.shape == (300, 300, 3)
     assert (pol[149, 149 + 71] == [31, 119, 180]).all()  # r = 5 of 10 at 0 deg
+
+
+def test_the_envelope_is_two_bands_around_the_trace():
+    from app.views.tables import metrics_table
+    from sim.robust import Box, parse_vary, robust, sample_box
+
+    base = cfg("plant.model=exact", "step.duration=1.5")
+    env = robust(base, sample_box(base, Box((parse_vary("robot.mass=2.5:3.5"),)), 4))
+    r = simulate(base)
+    p = axis_plot(r, "x", envelope=env.envelope["x"])
+    _finite_shown(p)
+    labels = [s["label"] for s in p.series]
+    i = labels.index("band max")
+    assert labels[i:i + 4] == ["band max", "band min", "band p90", "band p10"]
+    assert all(s.get("show", True) for s in p.series[i:i + 4])
+    assert [b["series"] for b in p.bands] == [(i, i + 1), (i + 2, i + 3)]
+    np.testing.assert_array_equal(p.data[i], env.envelope["x"].max)
+    assert np.all(p.data[i] >= p.data[i + 2]) and np.all(p.data[i + 3] >= p.data[i + 1])
+    assert float(np.max(p.data[i] - p.data[i + 1])) > 1e-3  # a band wider than a line
+    html = metrics_table(r, worst=env.worst)
+    assert "worst case" in html
+    assert f'data-metric="x.worst_overshoot_pct" data-value="{env.worst["x"].overshoot_pct!r}"' \
+        in html
+    assert "worst case" not in metrics_table(r)

@@ -14,11 +14,13 @@ import html
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
+from sim.robust import Box, sample_box
 from sim.simulate import SimResult
 from sim.tuning import (
     AXES_OF,
@@ -33,6 +35,9 @@ from sim.tuning import (
 )
 
 from ..worker import LatestWins
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..offload import Offloader
 
 
 @dataclass
@@ -58,6 +63,10 @@ class TuneHooks:
     apply_gains: Callable[[dict[str, tuple[float, float]]], None]  # loop -> (kp, kd)
     set_ghosts: Callable[[list[Ghost]], None]
     lock_kd: Callable[[str, bool], None]  # grey out (or free) a loop's Kd slider
+    #: the Uncertainty box (box, samples, seed) for the "robust" switch, None when empty
+    uncertainty: Callable[[Config], tuple[Box, int, int] | None] = lambda _config: None
+    #: app.offload.Offloader: robust tuning runs there, out of the server's process
+    offload: Offloader | None = None
 
 
 class TunePanel:
@@ -83,6 +92,9 @@ class TunePanel:
                                                            "locked while you raise Kp."))
             self.g_log = gui.add_html("")
         with gui.add_folder("Automatic"):
+            self.a_robust = gui.add_checkbox(
+                "Robust", False, hint="judge every trial by its worst sample over the "
+                "Uncertainty box (corners included); met only if every sample meets")
             self.a_run = gui.add_button("Run automatic tuning", icon=viser.Icon.PLAYER_PLAY)
             self.a_progress = gui.add_progress_bar(0.0, animated=False)
             self.a_status = gui.add_html("")
@@ -244,24 +256,38 @@ class TunePanel:
 
     # -- automatic ---------------------------------------------------------------------
     def _run_auto(self) -> None:
+        sampled = None
         try:
             config, specs = self.s.build_config(), self.specs()
+            if self.a_robust.value:
+                box = self.s.uncertainty(config)
+                if box is None:
+                    raise OmnitunerError("robust tuning needs a row in the Uncertainty "
+                                         "folder")
+                b, samples, seed = box
+                sampled = sample_box(config, b, samples, seed)
         except OmnitunerError as exc:
             self.a_status.content = self._status_html(str(exc), False)
             return
         self.a_progress.value = 0.0
         self.a_progress.animated = True
         self.a_choice.visible = False
-        self.a_status.content = self._status_html("Tuning…")
-        self.worker.submit((config, specs, str(self.loop.value)))
+        self.a_status.content = self._status_html(
+            "Tuning…" if sampled is None else
+            f"Tuning on the worst of {len(sampled)} samples ({sampled.corners} corners)…")
+        self.worker.submit((config, specs, str(self.loop.value), sampled))
 
     def _tune(self, request) -> tuple[TuneResult, list[Ghost]]:
-        config, specs, loop = request
+        config, specs, loop, sampled = request
 
         def progress(frac: float, text: str) -> None:
             self.a_progress.value = round(100.0 * frac, 1)
 
-        result = tune(config, specs, loop, progress)
+        if sampled is not None and self.s.offload is not None:
+            # many samples per trial: out of the server's process (no progress across it)
+            result = self.s.offload.run(tune, config, specs, loop, None, sampled)
+        else:
+            result = tune(config, specs, loop, progress, sampled)
         return result, ghost_trials(config, result)
 
     def _tuned(self, request, out) -> None:
@@ -272,9 +298,11 @@ class TunePanel:
         lines = [f"{loop}: Kp {kp:.4g}, Kd {kd:.4g} "
                  f"({'met' if result.loop_met[loop] else 'not met'})"
                  for loop, (kp, kd) in result.gains.items()]
+        robust = "" if result.robust is None else \
+            f" at every one of {len(result.robust.samples)} samples"
         self.a_status.content = self._status_html(
-            f"{'Specs met' if result.met else 'Specs NOT met (best trial shown)'} after "
-            f"{len(result.trials)} trials. " + "; ".join(lines), result.met)
+            f"{'Specs met' + robust if result.met else 'Specs NOT met (best trial shown)'} "
+            f"after {len(result.trials)} trials. " + "; ".join(lines), result.met)
         self.a_choice.visible = True
         self.a_table.content = trials_table(result)
         self.s.set_ghosts(ghosts)

@@ -15,6 +15,7 @@ from viser import uplot
 
 from sim.config import RobotConfig
 from sim.metrics import effective_target
+from sim.robust import AxisEnvelope
 from sim.runout import runout_mm
 from sim.simulate import SimResult
 from sim.tuning import Ghost
@@ -26,6 +27,12 @@ GHOST = "rgba(120, 120, 120, 0.75)"
 SETPOINT = "#444444"
 SPEC = "rgba(230, 130, 0, 0.9)"
 TRIAL = "rgba(150, 110, 200, 0.45)"
+#: The uncertainty envelope of each axis: (min-max fill, 10-90 % fill) and the edge line.
+BAND_FILL = {"x": ("rgba(31, 119, 180, 0.12)", "rgba(31, 119, 180, 0.28)"),
+             "y": ("rgba(44, 160, 44, 0.12)", "rgba(44, 160, 44, 0.28)"),
+             "theta": ("rgba(214, 39, 40, 0.12)", "rgba(214, 39, 40, 0.28)")}
+BAND_EDGE = {"x": "rgba(31, 119, 180, 0.35)", "y": "rgba(44, 160, 44, 0.35)",
+             "theta": "rgba(214, 39, 40, 0.35)"}
 ROLLER_RANGE = range(6, 41)
 SECONDS = {"x": uplot.Scale(time=False)}
 
@@ -34,6 +41,7 @@ SECONDS = {"x": uplot.Scale(time=False)}
 class PlotData:
     data: tuple[np.ndarray, ...]
     series: tuple[uplot.Series, ...]
+    bands: tuple[uplot.Band, ...] = ()
 
 
 def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
@@ -45,12 +53,15 @@ def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
 
 def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
               spec: tuple[float, float] | None = None,
-              ghosts: tuple[Ghost, ...] = ()) -> PlotData:
+              ghosts: tuple[Ghost, ...] = (),
+              envelope: AxisEnvelope | None = None) -> PlotData:
     """Response of one axis with its set point, the reference ghost and spec lines.
 
     ``spec`` = (lower, upper) horizontal lines (the 90 % rise level and the overshoot
     ceiling of the tuning specs), optional. ``ghosts``: the traces of tuning trials
-    (:func:`sim.tuning.ghost_trials`), drawn thin and light.
+    (:func:`sim.tuning.ghost_trials`), drawn thin and light. ``envelope``: the spread
+    over an uncertainty box (:func:`sim.robust.robust`), drawn as two bands, min-max
+    and 10-90 %, around the trace (series "band max/min/p90/p10", last).
     """
     j = ("x", "y", "theta").index(axis)
     t = result.t
@@ -75,7 +86,27 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
         col = np.where(np.isfinite(g.pose[:, j]), g.pose[:, j], 0.0)
         data.append(np.interp(t, g.t, col))
         series.append(uplot.Series(label=f"trial {i + 1}", stroke=TRIAL, width=1))
-    return PlotData(tuple(data), tuple(series))
+    bands: tuple[uplot.Band, ...] = ()
+    first = len(data)
+    shown = envelope is not None
+    for name in ("max", "min", "p90", "p10"):
+        col = y if envelope is None else _resample_band(envelope, t, getattr(envelope, name))
+        data.append(col)
+        series.append(uplot.Series(label=f"band {name}", stroke=BAND_EDGE[axis], width=0.5,
+                                   show=shown, points=uplot.Series_Points(show=False)))
+    if shown:
+        bands = (uplot.Band(series=(first, first + 1), fill=BAND_FILL[axis][0]),
+                 uplot.Band(series=(first + 2, first + 3), fill=BAND_FILL[axis][1]))
+    return PlotData(tuple(data), tuple(series), bands)
+
+
+def _resample_band(env: AxisEnvelope, t: np.ndarray, column: np.ndarray) -> np.ndarray:
+    """A band edge on the trace's time grid (no NaN: a diverged sample's edge is held)."""
+    col = np.asarray(column, dtype=float)
+    ok = np.isfinite(col)
+    if not ok.any():
+        return np.zeros_like(t)
+    return np.interp(t, env.t[ok], col[ok])
 
 
 def voltage_plot(result: SimResult) -> PlotData:

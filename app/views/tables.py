@@ -9,6 +9,7 @@ from __future__ import annotations
 import html
 import math
 
+from sim.metrics import AxisMetrics
 from sim.simulate import SimResult
 
 COLUMNS = (
@@ -30,6 +31,7 @@ _STYLE = (
     ".ot-metrics th:first-child,.ot-metrics td:first-child{text-align:left}"
     ".ot-metrics th:last-child,.ot-metrics td:last-child{padding-right:14px}"
     ".ot-metrics .delta{color:#777;font-size:0.9em}"
+    ".ot-metrics td.worst{color:#6b3d00;white-space:nowrap}"
     ".ot-status{padding:6px 10px;border-radius:6px;font-weight:600;font-size:0.9em}"
     ".ot-ok{background:#e6f4ea;color:#1e6b34}"
     ".ot-bad{background:#fdecea;color:#a4161a}"
@@ -50,9 +52,26 @@ def _value_attr(v: float | None) -> str:
     return "" if v is None or not math.isfinite(v) else repr(float(v))
 
 
-def metrics_table(result: SimResult, reference: SimResult | None = None) -> str:
-    """Per-axis metrics; with a reference, each cell also shows the change against it."""
+def _worst_cell(axis: str, w: AxisMetrics | None) -> str:
+    """The worst case over the uncertainty box: rise and overshoot, and its status."""
+    if w is None:
+        return '<td class="worst">–</td>'
+    parts = []
+    for key, label, unit in (("rise_time", "rise", " s"), ("overshoot_pct", "os", " %")):
+        v = getattr(w, key)
+        parts.append(f'<span data-metric="{axis}.worst_{key}" data-value="{_value_attr(v)}">'
+                     f"{label} {_num(v)}{unit if v is not None else ''}</span>")
+    bad = "" if w.status in ("ok", "no step") else f" <b>{html.escape(w.status)}</b>"
+    return f'<td class="worst">{" · ".join(parts)}{bad}</td>'
+
+
+def metrics_table(result: SimResult, reference: SimResult | None = None,
+                  worst: dict[str, AxisMetrics] | None = None) -> str:
+    """Per-axis metrics; with a reference, each cell also shows the change against it;
+    with ``worst`` (the worst case over an uncertainty box) a last column shows it."""
     head = "".join(f"<th>{html.escape(label)}</th>" for _, label in COLUMNS)
+    head_worst = "" if worst is None else '<th title="over the Uncertainty box">worst case</th>'
+
     rows = []
     for axis, m in result.metrics.items():
         d = m.to_dict()
@@ -67,10 +86,11 @@ def metrics_table(result: SimResult, reference: SimResult | None = None) -> str:
             cells.append(f'<td data-metric="{axis}.{key}" data-value="{_value_attr(v)}">'
                          f"{text}</td>")
         label = "θ" if axis == "theta" else axis
+        extra = _worst_cell(axis, worst.get(axis)) if worst is not None else ""
         rows.append(f'<tr><td>{label} [{UNIT[axis]}]</td>{"".join(cells)}'
-                    f'<td data-metric="{axis}.status">{html.escape(m.status)}</td></tr>')
+                    f'<td data-metric="{axis}.status">{html.escape(m.status)}</td>{extra}</tr>')
     return (f'{_STYLE}<div style="overflow-x:auto"><table class="ot-metrics" id="ot-metrics">'
-            f"<thead><tr><th>axis</th>{head}<th>status</th></tr></thead>"
+            f"<thead><tr><th>axis</th>{head}<th>status</th>{head_worst}</tr></thead>"
             f"<tbody>{''.join(rows)}</tbody></table></div>")
 
 

@@ -1,0 +1,131 @@
+"""The Map tab: the nonlinear Kp-Kd performance map (issue 11).
+
+A grid of full simulations of one loop's step (default 40 × 40 within the gain limits),
+nominal or the worst case over the Uncertainty box, drawn as contours of rise time and
+overshoot with the cells that meet the Tune tab's specs shaded and the current gains
+marked (:mod:`app.views.perfmap`). The image cannot be clicked, so a cell is chosen
+from a dropdown of the best cells, fastest first, and "Set gains" puts it into the
+sliders. The map is computed and drawn in the offload process, on the panel's own
+worker: the server's process only shows it.
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from typing import TYPE_CHECKING
+
+import numpy as np
+import viser
+
+from sim.config import Config
+from sim.errors import OmnitunerError
+from sim.perfmap import DEFAULT_N
+from sim.robust import Box, sample_box
+from sim.tuning import LOOPS, Specs
+
+from ..views.perfmap import MapView, best_cells, map_view
+from ..worker import LatestWins
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..offload import Offloader
+
+NO_CELL = "(compute a map first)"
+
+
+class PerfMapPanel:
+    def __init__(self, gui: viser.GuiApi, build_config: Callable[[], Config],
+                 specs: Callable[[], Specs],
+                 box: Callable[[Config], tuple[Box, int, int] | None],
+                 set_gains: Callable[[str, float | None, float | None], None],
+                 atomic: Callable[[], AbstractContextManager],
+                 offload: Offloader | None = None, name: str = "perfmap") -> None:
+        self._build_config, self._specs, self._box = build_config, specs, box
+        self._set_gains, self._atomic, self._offload = set_gains, atomic, offload
+        self.closed = False
+        self.view: MapView | None = None
+        self._cells: dict[str, tuple[str, float, float]] = {}
+        self.loop = gui.add_dropdown("Map loop", LOOPS, initial_value="position")
+        self.n = gui.add_number("Cells per axis", DEFAULT_N, min=4, max=120, step=1)
+        self.robust = gui.add_checkbox("Worst case over the Uncertainty box", False)
+        self.run = gui.add_button("Compute map", icon=viser.Icon.GRID_DOTS)
+        self.status = gui.add_html(_status("Full nonlinear simulations of the loop's step "
+                                           "for every Kp-Kd cell; specs from the Tune tab."))
+        self.image = gui.add_image(np.full((260, 330, 3), 255, np.uint8), format="png")
+        self.cell = gui.add_dropdown("Cell", (NO_CELL,), initial_value=NO_CELL)
+        self.use = gui.add_button("Set gains to this cell", disabled=True)
+        self.run.on_click(lambda _e: self.request())
+        self.use.on_click(lambda _e: self._use_cell())
+        self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
+
+    def request(self) -> None:
+        try:
+            config, specs = self._build_config(), self._specs()
+            sampled = None
+            if self.robust.value:
+                box = self._box(config)
+                if box is None:
+                    raise OmnitunerError("the worst case needs a row in the Uncertainty "
+                                         "folder")
+                b, samples, seed = box
+                sampled = sample_box(config, b, samples, seed)
+        except OmnitunerError as exc:
+            self.status.content = _status(str(exc), False)
+            return
+        n = int(self.n.value)
+        kind = "nominal" if sampled is None else f"worst of {len(sampled)} samples"
+        self.status.content = _status(f"Computing {n} × {n} cells ({kind})…")
+        self.worker.submit((config, str(self.loop.value), n, specs, sampled))
+
+    def _compute(self, request) -> MapView:
+        config, loop, n, specs, sampled = request
+        if self._offload is not None:
+            return self._offload.run(map_view, config, loop, n, specs, sampled)
+        return map_view(config, loop, n, specs, sampled)
+
+    def _show(self, request, view: MapView) -> None:
+        if self.closed:
+            return
+        self.view = view
+        pm = view.perfmap
+        kp_u, kd_u = ("V/m", "V·s/m") if pm.loop == "position" else ("V/rad", "V·s/rad")
+        self._cells = {}
+        for i, j in best_cells(pm):
+            kp, kd = pm.cell(i, j)
+            label = (f"Kp {kp:.4g}, Kd {kd:.4g}: rise {pm.rise_time[i, j]:.3g} s, overshoot "
+                     f"{pm.overshoot_pct[i, j]:.3g} %" + ("" if pm.meets[i, j] else " (misses)"))
+            self._cells[label] = (pm.loop, kp, kd)
+        options = tuple(self._cells) or (NO_CELL,)
+        meets = int(pm.meets.sum())
+        with self._atomic():
+            self.image.image = view.image
+            self.cell.options = options
+            self.cell.value = options[0]
+            self.use.disabled = not self._cells
+            self.status.content = _status(
+                f"{meets} of {pm.meets.size} cells meet rise ≤ {pm.specs.rise_time:g} s and "
+                f"overshoot ≤ {pm.specs.overshoot_pct:g} % ({pm.model} model; Kp "
+                f"{pm.kp[0]:g}-{pm.kp[-1]:g} {kp_u}, Kd {pm.kd[0]:g}-{pm.kd[-1]:g} {kd_u}).",
+                meets > 0, meets=meets)
+
+    def _use_cell(self) -> None:
+        choice = self._cells.get(str(self.cell.value))
+        if choice is None:
+            return
+        loop, kp, kd = choice
+        self._set_gains(loop, round(kp, 2), round(kd, 3))
+
+    def _failed(self, request, exc: BaseException) -> None:
+        self.status.content = _status(f"map failed: {exc}", False)
+
+    def close(self) -> None:
+        self.closed = True
+        self.worker.close()
+
+
+def _status(text: str, ok: bool | None = None, meets: int | None = None) -> str:
+    color = {None: "#333", True: "#1e6b34", False: "#8a4b00"}[ok]
+    attr = "" if meets is None else f' data-meets="{meets}"'
+    return (f'<div id="ot-perfmap"{attr} style="font-size:0.85em;color:{color}">'
+            f"{html.escape(text)}</div>")

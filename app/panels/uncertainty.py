@@ -1,0 +1,260 @@
+"""The Uncertainty folder: the box of settings the real robot may have (issue 11).
+
+Rows of key, low, high (up to :data:`sim.robust.MAX_CORNER_KEYS`); presets fill rows
+from the current settings: "battery 10.8-12.6 V", "payload +0-0.5 kg", "latency 0-2
+frames", "α, β ±10 %". (Intervals from the last identification's 95 % confidence come
+when ``identify`` exists.) The box is sampled at its corners plus a seeded Latin
+hypercube of ``Samples`` points; :meth:`UncertaintyPanel.value` gives it, checked, or
+None when no row is set.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Iterator
+
+import viser
+
+from sim.config import Config
+from sim.errors import ConfigError
+from sim.limits import LIMITS
+from sim.robust import MAX_CORNER_KEYS, Box, _default, make_vary, numeric_keys
+
+NONE = "—"
+PRESETS = ("battery 10.8-12.6 V", "payload +0-0.5 kg", "latency 0-2 frames", "α, β ±10 %")
+#: Payload a robot may carry (kicker, ball) [kg].
+PAYLOAD_KG = 0.5
+#: Relative uncertainty of the identified motor constants of the "α, β" preset.
+MOTOR_SPREAD = 0.10
+DEFAULT_SAMPLES = 16
+
+
+def preset_rows(name: str, config: Config) -> list[tuple[str, float, float]]:
+    """The (key, low, high) rows a preset stands for, from the current settings."""
+    m = config.motor
+    if name == PRESETS[0]:
+        return [("motor.u_max", 10.8, 12.6)]  # a 3-cell LiPo, discharged to full
+    if name == PRESETS[1]:
+        mass = config.robot.mass
+        return [("robot.mass", mass, mass + PAYLOAD_KG)]
+    if name == PRESETS[2]:
+        return [("plant.camera_latency", 0, 2)]
+    if name == PRESETS[3]:
+        return [("motor.alpha", m.alpha * (1 - MOTOR_SPREAD), m.alpha * (1 + MOTOR_SPREAD)),
+                ("motor.beta", m.beta * (1 - MOTOR_SPREAD), m.beta * (1 + MOTOR_SPREAD))]
+    raise ConfigError(f"unknown uncertainty preset {name!r}")
+
+
+def default_range(key: str, config: Config) -> tuple[float, float]:
+    """A first range for a newly chosen key: ±10 % of its value (±1 for whole numbers),
+    inside its limits."""
+    v = float(_default(config, key))
+    if isinstance(_default(config, key), int):
+        lo, hi = v - 1, v + 1
+    else:
+        d = abs(v) * 0.1 or 0.01
+        lo, hi = v - d, v + d
+    if key in LIMITS:
+        lo, hi = max(lo, LIMITS[key].lo), min(hi, LIMITS[key].hi)
+    return lo, hi
+
+
+class UncertaintyPanel:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
+                 current_config: Callable[[], Config]) -> None:
+        self._on_change = on_change
+        self._config = current_config
+        self._quiet = 0
+        keys = (NONE, *numeric_keys())
+        with gui.add_folder("Uncertainty", expand_by_default=False):
+            self.note = gui.add_markdown(
+                "The settings the real robot may have: each row is a range; the box is "
+                "simulated at its corners and at a Latin hypercube of samples, drawn as "
+                "bands on the response plots.")
+            self.preset = gui.add_dropdown("Uncertainty preset", PRESETS,
+                                           initial_value=PRESETS[0],
+                                           hint="from the current settings; intervals "
+                                           "from an identification come with `identify`")
+            self.actions = gui.add_button_group("Rows", ("Add preset", "Clear"))
+            self.rows = []
+            for i in range(MAX_CORNER_KEYS):
+                key = gui.add_dropdown(f"Row {i + 1} key", keys, initial_value=NONE)
+                lo = gui.add_number(f"Row {i + 1} low", 0.0, step=1e-4)
+                hi = gui.add_number(f"Row {i + 1} high", 0.0, step=1e-4)
+                self.rows.append((key, lo, hi))
+                key.on_update(lambda _e, i=i: self._key_chosen(i))
+                lo.on_update(lambda _e: self._changed())
+                hi.on_update(lambda _e: self._changed())
+            self.samples = gui.add_number("Samples (besides the corners)", DEFAULT_SAMPLES,
+                                          min=0, max=2000, step=1)
+            self.seed = gui.add_number("Sample seed", 0, min=0, max=2**31 - 1, step=1)
+            self.status = gui.add_html(_status("No uncertainty: the plots show the nominal "
+                                               "response only."))
+        self.samples.on_update(lambda _e: self._changed())
+        self.seed.on_update(lambda _e: self._changed())
+        self.actions.on_click(lambda e: self._action(e.target.value))
+        self._show_rows()
+
+    @contextlib.contextmanager
+    def _bulk(self) -> Iterator[None]:
+        self._quiet += 1
+        try:
+            yield
+        finally:
+            self._quiet -= 1
+        self._changed()
+
+    def _changed(self) -> None:
+        self._show_rows()
+        if not self._quiet:
+            self._on_change()
+
+    def _show_rows(self) -> None:
+        """Show the rows in use and one empty row to add the next key."""
+        used = [str(k.value) != NONE for k, _, _ in self.rows]
+        first_free = used.index(False) if False in used else len(used)
+        for i, (k, lo, hi) in enumerate(self.rows):
+            k.visible = used[i] or i == first_free
+            lo.visible = hi.visible = used[i]
+
+    def _key_chosen(self, i: int) -> None:
+        key, lo, hi = self.rows[i]
+        if self._quiet or str(key.value) == NONE:
+            self._changed()
+            return
+        try:
+            a, b = default_range(str(key.value), self._config())
+        except ConfigError:
+            a = b = 0.0
+        with self._bulk():
+            lo.value, hi.value = a, b
+
+    def _action(self, which: str) -> None:
+        if which == "Clear":
+            with self._bulk():
+                for k, _, _ in self.rows:
+                    k.value = NONE
+            return
+        try:
+            rows = preset_rows(str(self.preset.value), self._config())
+        except ConfigError as exc:
+            self.status.content = _status(str(exc), False)
+            return
+        self.set_rows(rows, replace_keys=True)
+
+    def set_rows(self, rows: list[tuple[str, float, float]], replace_keys: bool = True) -> None:
+        """Put ``rows`` into the panel: a key already there gets the new range, a new key
+        the first free row."""
+        with self._bulk():
+            for key, a, b in rows:
+                slot = next((r for r in self.rows if str(r[0].value) == key), None)
+                if slot is None:
+                    slot = next((r for r in self.rows if str(r[0].value) == NONE), None)
+                if slot is None:
+                    self.status.content = _status(f"at most {MAX_CORNER_KEYS} rows", False)
+                    break
+                slot[0].value = key
+                slot[1].value, slot[2].value = float(a), float(b)
+
+    def value(self, config: Config) -> tuple[Box, int, int] | None:
+        """(box, samples, seed) of the rows in use, checked against ``config``; None when
+        no row is set. Raises ConfigError naming the bad row."""
+        varies = []
+        for i, (k, lo, hi) in enumerate(self.rows):
+            key = str(k.value)
+            if key == NONE:
+                continue
+            a, b = float(lo.value), float(hi.value)
+            if isinstance(_default(config, key), int):
+                a, b = float(round(a)), float(round(b))
+            try:
+                varies.append(make_vary(key, a, b, config))
+            except ConfigError as exc:
+                raise ConfigError(f"Uncertainty row {i + 1}: {exc}") from None
+        if not varies:
+            return None
+        samples = int(self.samples.value)
+        seed = int(self.seed.value)
+        if not (0 <= samples <= 2000 and math.isfinite(samples)):
+            raise ConfigError("Uncertainty: samples must be 0 to 2000")
+        return Box(tuple(varies)), samples, seed
+
+    def show_status(self, text: str, ok: bool | None = None) -> None:
+        self.status.content = _status(text, ok)
+
+
+def _status(text: str, ok: bool | None = None) -> str:
+    import html
+
+    color = {None: "#333", True: "#1e6b34", False: "#8a4b00"}[ok]
+    return (f'<div id="ot-uncertainty" style="font-size:0.82em;color:{color}">'
+            f"{html.escape(text)}</div>")
+
+
+#: Seconds the settings rest before the envelope is recomputed.
+ENVELOPE_DELAY = 0.4
+
+
+class EnvelopeRunner:
+    """Recompute the envelope over the box once the settings have rested, in the offload
+    process when there is one (never in the server's), on its own latest-wins worker.
+
+    ``deliver(result)`` gets a :class:`sim.robust.RobustResult`, or None when the box
+    is empty; ``failed(message)`` a one-line error."""
+
+    def __init__(self, build_config: Callable[[], Config],
+                 box: Callable[[Config], tuple[Box, int, int] | None],
+                 deliver: Callable[[object], None], failed: Callable[[str], None],
+                 offload=None, name: str = "envelope") -> None:
+        import threading
+
+        from ..worker import LatestWins
+
+        self._build_config, self._box = build_config, box
+        self._deliver, self._failed = deliver, failed
+        self._offload = offload
+        self._timer: threading.Timer | None = None
+        self._lock = threading.Lock()
+        self.worker = LatestWins(self._compute, lambda _r, out: self._deliver(out),
+                                 lambda _r, exc: self._failed(str(exc)), name=name)
+
+    def schedule(self, delay: float = ENVELOPE_DELAY) -> None:
+        import threading
+
+        with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = threading.Timer(delay, self._fire)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def _fire(self) -> None:
+        try:
+            config = self._build_config()
+            box = self._box(config)
+        except ConfigError as exc:
+            self._failed(str(exc))
+            return
+        self.worker.submit((config, box))
+
+    def _compute(self, request):
+        from sim.robust import robust, sample_box
+
+        config, box = request
+        if box is None:
+            return None
+        b, samples, seed = box
+        sampled = sample_box(config, b, samples, seed)
+        if self._offload is not None:
+            return self._offload.run(robust, config, sampled)
+        return robust(config, sampled)
+
+    def idle(self, timeout: float = 10.0) -> bool:
+        return self.worker.idle(timeout)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+        self.worker.close()
