@@ -194,11 +194,12 @@ class ModelPlant:
 
     ``params`` (vector backend only) maps keys of :data:`PARAM_KEYS` to arrays of
     shape (B,): each member of the batch then has its own α, β, m or J. All members
-    share one RK4 step count, the largest any of them needs.
+    share one RK4 step count, the largest any of them needs; ``steps`` sets it instead.
     """
 
     def __init__(self, config: Config, backend: Backend = SCALAR, start: Any = None,
-                 model: str | None = None, params: dict[str, Any] | None = None) -> None:
+                 model: str | None = None, params: dict[str, Any] | None = None,
+                 steps: int | None = None) -> None:
         self.b = backend
         self.model = model or ("exact" if config.plant.model == "pymunk" else config.plant.model)
         r = config.robot
@@ -219,6 +220,8 @@ class ModelPlant:
             self.steps = rk4_steps(config)
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
+        if steps is not None:  # RK4 steps per period, shared by rows of different plants
+            self.steps = int(steps)
         self.h = config.controller.period / self.steps
         x0, y0, t0 = config.step.start if start is None else start
         zero = 0.0 * x0

@@ -18,7 +18,9 @@ from . import (
     identify,
     kinematics,
     limit,
+    perfmap,
     preset,
+    robust,
     runout,
     serve,
     simulate,
@@ -28,7 +30,8 @@ from . import (
 from .common import EXIT_USAGE, Parser
 
 #: The command modules, in the order ``omnituner --help`` lists them.
-COMMANDS = (kinematics, simulate, runout, tune, analyze, identify, limit, track, preset, serve)
+COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, identify, limit,
+            track, preset, serve)
 
 
 def build_parser() -> argparse.ArgumentParser:
