@@ -21,6 +21,7 @@ from typing import Any
 from .errors import ConfigError
 from .kinematics import check_layout
 from .limits import LIMITS, POSE_LIMITS
+from .textnum import parse_float, parse_int, shown
 
 MODELS = ("pymunk", "exact", "paper")
 MAPPINGS = ("projection", "decoupled", "compensated")
@@ -312,12 +313,21 @@ def to_dict(config: Any) -> dict[str, Any]:
     return conv(config)
 
 
+#: Integers in a file longer than this are refused before any conversion [bits]
+#: (2**64: far beyond every range, and a float can hold it).
+_LONGEST_INT_BITS = 64
+
+
 def _coerce(name: str, default: Any, value: Any) -> Any:
     """A JSON value checked against the type of the field's default."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f"{name} must be true or false (got {value!r})")
         return value
+    if isinstance(value, int) and not isinstance(value, bool) and \
+            value.bit_length() > _LONGEST_INT_BITS:
+        digits = int(value.bit_length() * math.log10(2)) + 1
+        raise ConfigError(f"{name} is far out of range (an integer of about {digits} digits)")
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{name} must be an integer (got {value!r})")
@@ -334,9 +344,13 @@ def _coerce(name: str, default: Any, value: Any) -> Any:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{name} must be a list of numbers (got {value!r})")
         out = []
+        if len(value) > MAX_WHEELS * 4:
+            raise ConfigError(f"{name} must be a short list of numbers (got {len(value)})")
         for i, v in enumerate(value):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ConfigError(f"{name}[{i}] must be a number (got {v!r})")
+            if isinstance(v, int) and v.bit_length() > _LONGEST_INT_BITS:
+                raise ConfigError(f"{name}[{i}] is an integer far out of range")
             out.append(float(v))
         return tuple(out)
     raise ConfigError(f"{name} has an unsupported type")  # pragma: no cover
@@ -398,28 +412,26 @@ _FALSE = {"0", "false", "off", "no"}
 
 
 def _parse_text(name: str, default: Any, text: str) -> Any:
-    text = text.strip()
-    try:
-        if isinstance(default, bool):
-            low = text.lower()
-            if low in _TRUE:
-                return True
-            if low in _FALSE:
-                return False
-            raise ValueError
-        if isinstance(default, int):
-            return int(text)
-        if isinstance(default, float):
-            return float(text)
-        if isinstance(default, str):
-            return text
-        if isinstance(default, tuple):
-            return tuple(float(p) for p in text.split(",") if p.strip() != "")
-    except ValueError:
-        pass
     kinds = {bool: "on or off", int: "an integer", float: "a number", str: "text"}
     kind = kinds.get(type(default), "comma-separated numbers")
-    raise ConfigError(f"{name} must be {kind} (got {text!r})")
+    if isinstance(default, bool):
+        low = text.strip(" \t").lower()
+        if low in _TRUE:
+            return True
+        if low in _FALSE:
+            return False
+    elif isinstance(default, int):
+        return parse_int(text, name)
+    elif isinstance(default, float):
+        return parse_float(text, name)
+    elif isinstance(default, str):
+        return text.strip()
+    elif isinstance(default, tuple):
+        parts = [p for p in text.split(",") if p.strip(" \t") != ""]
+        if len(parts) > MAX_WHEELS * 4:
+            raise ConfigError(f"{name} must be {kind} (got {len(parts)} values)")
+        return tuple(parse_float(p, f"{name}[{i}]") for i, p in enumerate(parts))
+    raise ConfigError(f"{name} must be {kind} (got {shown(text)})")
 
 
 def parse_override(text: str) -> tuple[str, str]:

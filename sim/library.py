@@ -2,8 +2,12 @@
 
 Saving is atomic: the document is written to a temporary file in the same folder,
 flushed to disk, then renamed over the old one, so a crash or a kill during a save
-leaves the old file or the new one, never a partial one. Names are sanitized: no path
-separators, no ``..``, no hidden files; a save never writes outside the folder.
+leaves the old file or the new one, never a partial one. The writer holds an advisory
+lock on its temporary file while it writes, so a temporary left by a killed save (its
+lock died with it) is told from one being written, and removed when a library opens
+the folder. Saved files get mode 0644 less the umask, like any file the user creates.
+Names are sanitized: no path separators, no ``..``, no hidden files; a save never
+writes outside the folder; the built-in names are reserved whatever their case.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import json
 import os
 import re
 import tempfile
+import threading
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -21,7 +26,15 @@ from .config import Config
 from .errors import PresetError
 from .presets import builtin_dir, builtin_names, parse_preset_text, preset_document, read_preset
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on Linux
+    fcntl = None  # type: ignore[assignment]
+
 MAX_NAME = 64
+#: Mode of a saved preset before the umask: readable by all (a host bind mount, say).
+FILE_MODE = 0o644
+TEMP_PREFIX, TEMP_SUFFIX = ".tmp-", ".json"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]*$")
 
 
@@ -61,6 +74,7 @@ class PresetLibrary:
 
     def __init__(self, folder: str | Path | None = None) -> None:
         self.folder = Path(folder) if folder is not None else default_library_dir()
+        self.removed_temporaries = remove_stale_temporaries(self.folder)
 
     # -- listing -----------------------------------------------------------------------
     def user_names(self) -> list[str]:
@@ -77,16 +91,26 @@ class PresetLibrary:
         return names
 
     def names(self) -> list[str]:
-        """Built-in names first, then saved ones."""
-        return builtin_names() + [n for n in self.user_names() if n not in builtin_names()]
+        """Built-in names first, then saved ones (none that shadows a built-in)."""
+        return builtin_names() + [n for n in self.user_names() if self.builtin(n) is None]
+
+    def builtin(self, name: str) -> str | None:
+        """The built-in preset ``name`` is, compared without regard to case, or None."""
+        key = name.strip().casefold()
+        return next((b for b in builtin_names() if b.casefold() == key), None)
 
     def is_builtin(self, name: str) -> bool:
-        return name in builtin_names()
+        return self.builtin(name) is not None
+
+    def exists(self, name: str) -> bool:
+        """Whether a saved preset of this name is in the folder (a save would replace it)."""
+        return check_name(name) in self.user_names()
 
     def path(self, name: str) -> Path:
         name = check_name(name)
-        if self.is_builtin(name):
-            return builtin_dir() / f"{name}.json"
+        b = self.builtin(name)
+        if b is not None:
+            return builtin_dir() / f"{b}.json"
         return self.folder / f"{name}.json"
 
     # -- reading -----------------------------------------------------------------------
@@ -97,6 +121,15 @@ class PresetLibrary:
             return read_preset(self.folder / f"{text}.json")
         return read_preset(name_or_path)
 
+    def read_name(self, name: str) -> dict[str, Any]:
+        """A preset the library lists, by its listed name; never a path (for the page)."""
+        if not isinstance(name, str) or name not in self.names():
+            shown = name if isinstance(name, str) and len(name) <= MAX_NAME else "that name"
+            raise PresetError(f"no preset named {shown!r} in the library")
+        if name in builtin_names():
+            return read_preset(builtin_dir() / f"{name}.json")
+        return read_preset(self.folder / f"{name}.json")
+
     def load(self, name_or_path: str | Path) -> Config:
         return self.read(name_or_path)["config"]
 
@@ -105,8 +138,10 @@ class PresetLibrary:
              metrics: dict[str, Any] | None = None) -> Path:
         """Write the preset atomically; returns its path."""
         name = check_name(name)
-        if self.is_builtin(name):
-            raise PresetError(f"{name!r} is a built-in preset; save under another name")
+        b = self.builtin(name)
+        if b is not None:
+            shown = "" if b == name else f" (as {b!r})"
+            raise PresetError(f"{name!r} is a built-in preset{shown}; save under another name")
         if not isinstance(note, str) or len(note) > 10_000:
             raise PresetError("a preset note must be text of at most 10,000 characters")
         saved_at = datetime.now(UTC).isoformat(timespec="seconds")
@@ -126,19 +161,26 @@ class PresetLibrary:
         return name, self.save(name, doc["config"], doc.get("note", ""), doc.get("metrics"))
 
 
-def atomic_write(folder: Path, filename: str, text: str) -> Path:
-    """Write ``folder/filename`` via a temporary file and a rename (same filesystem)."""
-    folder.mkdir(parents=True, exist_ok=True)
+def atomic_write(folder: Path, filename: str, text: str, make_folder: bool = True) -> Path:
+    """Write ``folder/filename`` via a temporary file and a rename (same filesystem).
+
+    ``make_folder=False`` refuses a missing folder instead of creating it (and its parents).
+    """
+    if make_folder:
+        folder.mkdir(parents=True, exist_ok=True)
+    elif not folder.is_dir():
+        raise PresetError(f"{folder}: no such folder")
     target = folder / filename
     if target.resolve().parent != folder.resolve():
         raise PresetError(f"refusing to write {filename!r} outside {folder}")
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=folder)
+    fd, tmp = _locked_temporary(folder)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
+            os.fchmod(f.fileno(), FILE_MODE & ~_umask())
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, target)
+            os.replace(tmp, target)  # still locked: a cleaner never takes it for stale
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -152,3 +194,61 @@ def atomic_write(folder: Path, filename: str, text: str) -> Path:
     except OSError:
         pass
     return target
+
+
+def _locked_temporary(folder: Path) -> tuple[int, str]:
+    """A new temporary file in ``folder``, open and exclusively locked."""
+    while True:
+        fd, tmp = tempfile.mkstemp(prefix=TEMP_PREFIX, suffix=TEMP_SUFFIX, dir=folder)
+        if fcntl is None:
+            return fd, tmp
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        if os.fstat(fd).st_nlink > 0:
+            return fd, tmp
+        os.close(fd)  # a cleaner removed it between mkstemp and flock: take another
+
+
+def remove_stale_temporaries(folder: Path) -> int:
+    """Remove the temporary files of saves that were killed midway; returns how many.
+
+    A temporary whose lock can be taken has no writer any more. Without ``fcntl`` (not
+    Linux) nothing is removed, rather than risk removing a file being written.
+    """
+    if fcntl is None or not folder.is_dir():
+        return 0
+    removed = 0
+    for p in folder.glob(f"{TEMP_PREFIX}*{TEMP_SUFFIX}"):
+        try:
+            fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_CLOEXEC)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue  # a save is writing it
+        try:
+            p.unlink()
+            removed += 1
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+    return removed
+
+
+_umask_lock = threading.Lock()
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where /proc tells it."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    with _umask_lock:  # pragma: no cover - no /proc
+        mask = os.umask(0o022)
+        os.umask(mask)
+        return mask

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -59,6 +61,8 @@ def parse_preset_text(text: str, source: str = "preset") -> dict[str, Any]:
                           f"column {exc.colno})") from None
     except RecursionError:
         raise PresetError(f"{source}: nested too deeply") from None
+    except ValueError:  # e.g. an integer of more than 4300 digits
+        raise PresetError(f"{source}: holds a number too long to read") from None
     if not isinstance(doc, dict):
         raise PresetError(f"{source}: a preset must be a JSON object")
     if doc.get("schema") != SCHEMA:
@@ -102,28 +106,75 @@ def _check_metrics(metrics: Any, source: str) -> None:
                 raise PresetError(f"{source}: metrics.{axis}.{name} must be finite")
 
 
+def read_text_file(path: str | Path, limit: int = MAX_PRESET_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes, read without blocking.
+
+    A FIFO, a device (``/dev/zero``, ``/dev/urandom``, a terminal behind ``/dev/stdin``),
+    a socket or a folder is refused at once, before any byte is read: the file is opened
+    with ``O_NONBLOCK`` (so opening a FIFO never waits for a writer) and ``fstat`` of the
+    open descriptor must say it is a regular file whose size is within ``limit``. The read
+    itself stops at ``limit + 1`` bytes, should the file grow meanwhile.
+    """
+    path = Path(path)
+    try:
+        before = os.stat(path)  # refuse special files without even opening them
+        if not stat.S_ISREG(before.st_mode):
+            raise PresetError(f"{path}: not a regular file ({_kind(before.st_mode)})")
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
+    except PresetError:
+        raise
+    except FileNotFoundError:
+        raise PresetError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise PresetError(f"{path}: cannot open ({exc.strerror or exc})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):  # swapped for something else since the stat
+            raise PresetError(f"{path}: not a regular file ({_kind(st.st_mode)})")
+        if st.st_size > limit:
+            raise PresetError(f"{path}: {st.st_size} bytes, larger than {limit // 1000} kB")
+        chunks, total = [], 0
+        while total <= limit:
+            chunk = os.read(fd, min(65536, limit + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+        if total > limit:
+            raise PresetError(f"{path}: larger than {limit // 1000} kB")
+        data = b"".join(chunks)
+    except PresetError:
+        raise
+    except OSError as exc:
+        raise PresetError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise PresetError(f"{path}: not UTF-8 text") from None
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a plain file"
+
+
 def read_preset(name_or_path: str | Path) -> dict[str, Any]:
     """A built-in preset by name, or a preset file by path."""
     text_name = str(name_or_path)
     path = Path(text_name)
-    if not (path.suffix == ".json" or "/" in text_name or path.is_file()):
+    if not (path.suffix == ".json" or "/" in text_name or os.path.lexists(path)):
         candidate = builtin_dir() / f"{text_name}.json"
         if not candidate.is_file():
             raise PresetError(f"no preset named {text_name!r}; built-in presets are "
                               f"{', '.join(builtin_names())}")
         path = candidate
-    try:
-        size = path.stat().st_size
-        if size > MAX_PRESET_BYTES:
-            raise PresetError(f"{path}: larger than {MAX_PRESET_BYTES // 1000} kB")
-        text = path.read_text(encoding="utf-8")
-    except PresetError:
-        raise
-    except FileNotFoundError:
-        raise PresetError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PresetError(f"{path}: cannot read ({exc.__class__.__name__}: {exc})") from None
-    return parse_preset_text(text, str(path))
+    return parse_preset_text(read_text_file(path), str(path))
 
 
 def load_preset(name_or_path: str | Path = DEFAULT_PRESET,

@@ -19,6 +19,28 @@ class Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
+def number(text: str) -> float:
+    """argparse ``type`` of a finite number written in plain ASCII decimal."""
+    from sim.errors import ConfigError
+    from sim.textnum import parse_float
+
+    try:
+        return parse_float(text, "the value")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("the value ")) from None
+
+
+def integer(text: str) -> int:
+    """argparse ``type`` of an integer written in plain ASCII digits."""
+    from sim.errors import ConfigError
+    from sim.textnum import parse_int
+
+    try:
+        return parse_int(text, "the value")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("the value ")) from None
+
+
 def add_presets_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--presets", default=None, metavar="DIR",
                    help="folder of saved presets (default $OMNITUNER_PRESETS or "

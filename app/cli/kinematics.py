@@ -9,7 +9,9 @@ from . import common
 
 def cmd_kinematics(args: argparse.Namespace) -> int:
     from sim import kinematics as k
+    from sim.limits import POSE_LIMITS
 
+    POSE_LIMITS[2].check("--theta", args.theta)
     config = common.config_from(args)
     r = config.robot
     P = k.p_hat(r.wheel_angles_deg, r.L, args.theta)
@@ -33,6 +35,6 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
 def register(sub) -> None:
     p = sub.add_parser("kinematics", help="P(theta), B+ and the condition number of a layout")
     common.add_config_args(p)
-    p.add_argument("--theta", type=float, default=0.0, help="heading [rad] (default 0)")
+    p.add_argument("--theta", type=common.number, default=0.0, help="heading [rad] (default 0)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_kinematics)

@@ -81,7 +81,8 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
 
     out = Path(args.output)
     try:
-        atomic_write(out.parent if str(out.parent) else Path("."), out.name, text)
+        atomic_write(out.parent if str(out.parent) else Path("."), out.name, text,
+                     make_folder=False)
     except OSError as exc:
         raise OmnitunerError(f"cannot write {out}: {exc.strerror or exc}") from None
     print(f"wrote {out}", file=sys.stderr)

@@ -9,28 +9,37 @@ from sim.errors import OmnitunerError
 
 from . import common
 
+#: Roller counts the command accepts (a wheel with 2 rollers is no omni wheel; 200 is
+#: far past any real one).
+MIN_ROLLERS, MAX_ROLLERS = 3, 200
+
 
 def _parse_rollers(text: str) -> list[int]:
+    """``22`` or ``8-30``: checked against the bounds before any list is built."""
+    from sim.errors import ConfigError
+    from sim.textnum import parse_int
+
+    body = text.strip(" \t")
+    lo_text, sep, hi_text = body.partition("-") if not body.startswith("-") else (body, "", "")
     try:
-        if "-" in text.strip()[1:]:
-            lo, hi = text.split("-", 1)
-            a, b = int(lo), int(hi)
-            if a > b:
-                raise ValueError
-            return list(range(a, b + 1))
-        return [int(text)]
-    except ValueError:
+        a = parse_int(lo_text, "--rollers")
+        b = parse_int(hi_text, "--rollers") if sep else a
+    except ConfigError:
         raise OmnitunerError(
             f"--rollers must be a count like 22 or a range like 8-30 (got {text!r})") from None
+    for n in (a, b):
+        if not MIN_ROLLERS <= n <= MAX_ROLLERS:
+            raise OmnitunerError(f"--rollers must be between {MIN_ROLLERS} and {MAX_ROLLERS} "
+                                 f"(got {n})")
+    if a > b:
+        raise OmnitunerError(f"--rollers range must run upwards, like 8-30 (got {text!r})")
+    return list(range(a, b + 1))
 
 
 def cmd_runout(args: argparse.Namespace) -> int:
     from sim import runout as ro
 
     counts = _parse_rollers(args.rollers)
-    for n in counts:
-        if n < 3 or n > 200:
-            raise OmnitunerError(f"--rollers must be between 3 and 200 (got {n})")
     if not (math.isfinite(args.radius_mm) and args.radius_mm > 0):
         raise OmnitunerError(f"--radius-mm must be a positive number (got {args.radius_mm:g})")
     kw = dict(half_gap_mm=args.half_gap_mm, profile=args.profile,
@@ -67,13 +76,13 @@ def cmd_runout(args: argparse.Namespace) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("runout", help="wheel run-out against roller count (eqs. 1-5)")
-    p.add_argument("--radius-mm", type=float, required=True, help="wheel radius R [mm]")
+    p.add_argument("--radius-mm", type=common.number, required=True, help="wheel radius R [mm]")
     p.add_argument("--rollers", required=True, help="roller count, or a range like 8-30")
-    p.add_argument("--half-gap-mm", type=float, default=2.0,
+    p.add_argument("--half-gap-mm", type=common.number, default=2.0,
                    help="c: arc from gap middle to roller end [mm] (default 2)")
     p.add_argument("--profile", choices=("chord", "round"), default="chord",
                    help="roller profile (default chord: the paper's formula)")
-    p.add_argument("--roller-radius-mm", type=float, default=None,
+    p.add_argument("--roller-radius-mm", type=common.number, default=None,
                    help="round profile: roller radius [mm] (default: touching rollers)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_runout)

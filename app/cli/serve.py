@@ -6,6 +6,8 @@ import argparse
 
 from sim.errors import OmnitunerError
 
+from . import common
+
 
 def cmd_serve(args: argparse.Namespace) -> int:
     import os
@@ -17,22 +19,31 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if port is None:
         text = os.environ.get("OMNITUNER_PORT", "8080")
         try:
-            port = int(text)
-        except ValueError:
+            port = common.integer(text)
+        except argparse.ArgumentTypeError:
             raise OmnitunerError(f"OMNITUNER_PORT must be a port number (got {text!r})") \
                 from None
     presets = args.presets or os.environ.get("OMNITUNER_PRESETS") or None
-    return serve(host=host, port=port, presets_dir=presets)
+    token = args.token if args.token is not None else os.environ.get("OMNITUNER_TOKEN")
+    return serve(host=host, port=port, presets_dir=presets, token=token,
+                 allow_origins=tuple(args.allow_origin))
 
 
 def register(sub) -> None:
     p = sub.add_parser("serve", help="start the browser dashboard")
     p.add_argument("--host", default=None,
                    help="address to bind (default $OMNITUNER_HOST or 127.0.0.1; 0.0.0.0 to "
-                   "serve a network)")
-    p.add_argument("--port", type=int, default=None,
+                   "serve a network, which requires a token)")
+    p.add_argument("--port", type=common.integer, default=None,
                    help="port (default $OMNITUNER_PORT or 8080)")
     p.add_argument("--presets", default=None, metavar="DIR",
                    help="folder of saved presets (default $OMNITUNER_PRESETS or "
                    "~/.local/share/omnituner/presets)")
+    p.add_argument("--token", default=None,
+                   help="token every request must present (default $OMNITUNER_TOKEN; "
+                   "generated and printed in the URL when serving beyond loopback; "
+                   "optional on loopback)")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="another origin whose pages may use the dashboard, e.g. "
+                   "https://lab.example:8443 (repeatable)")
     p.set_defaults(func=cmd_serve)

@@ -11,9 +11,15 @@ from .common import fmt
 
 
 def _parse_voltages(text: str) -> list[float]:
+    from sim.errors import ConfigError
+    from sim.textnum import parse_float
+
+    parts = [p for p in text.split(",") if p.strip(" \t")]
     try:
-        values = [float(p) for p in text.split(",") if p.strip()]
-    except ValueError:
+        if len(parts) > 16:
+            raise ConfigError("too many")
+        values = [parse_float(p, "--voltages") for p in parts]
+    except ConfigError:
         raise OmnitunerError(f"--voltages must be comma-separated numbers (got {text!r})") from None
     if not values:
         raise OmnitunerError("--voltages needs one value per wheel, e.g. --voltages 6,-6,0")
