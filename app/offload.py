@@ -46,3 +46,12 @@ class Offloader:
             pool, self._pool = self._pool, None
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
+
+
+def kill_all() -> None:
+    """SIGKILL every child process of this process's pools (the server's last act)."""
+    import multiprocessing as mp
+
+    for child in mp.active_children():
+        with contextlib.suppress(Exception):
+            child.kill()

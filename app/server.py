@@ -1,13 +1,27 @@
-"""``omnituner serve``: the viser server hosting one :class:`TuningSession` per tab."""
+"""``omnituner serve``: the viser server hosting one :class:`TuningSession` per tab.
+
+viser itself listens on an ephemeral port of 127.0.0.1; :class:`app.gate.Gate` listens
+where the user asked and checks ``Host``, ``Origin`` and the token of every request
+before relaying it (see that module for why a layer in front rather than a patch).
+"""
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import io
+import os
 import signal
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
 from sim.errors import OmnitunerError
+
+#: SIGTERM or SIGINT ends the process within this many seconds, whatever its threads
+#: and child processes are doing (the orderly stop normally takes well under 1 s).
+STOP_DEADLINE = 4.0
 
 
 class Dashboard:
@@ -23,61 +37,193 @@ class Dashboard:
         self.library = PresetLibrary(presets_dir)
         self.offload = Offloader()
         self.sessions: dict[int, TuningSession] = {}
+        self.gate = None  # set by serve(); until then no client is accepted
+        self.refused_clients = 0
+        self._peer_of: dict[int, tuple] = {}
         self._lock = threading.Lock()
+        self._closed = False
 
         @server.on_client_connect
         def _(client) -> None:
+            peer = self._peer(client.client_id)
+            if self.gate is None or not self.gate.is_own(peer):
+                self._refuse(client.client_id)
+                return
+            with self._lock:
+                if self._closed:
+                    return
             session = TuningSession(client, self.library, offload=self.offload)
             with self._lock:
                 self.sessions[client.client_id] = session
+                self._peer_of[client.client_id] = peer
 
         @server.on_client_disconnect
         def _(client) -> None:
             with self._lock:
                 session = self.sessions.pop(client.client_id, None)
+                self._peer_of.pop(client.client_id, None)
             if session is not None:
                 session.close()
 
+    def _connection(self, client_id: int):
+        # viser has no public way to the peer address of a client: read its table
+        return getattr(self.server._websock_server, "_live_connections", {}).get(client_id)
+
+    def _peer(self, client_id: int) -> tuple | None:
+        conn = self._connection(client_id)
+        addr = getattr(conn, "remote_address", None)
+        return tuple(addr[:2]) if addr else None
+
+    def _refuse(self, client_id: int) -> None:
+        """Close a viser client that did not come through the gate."""
+        self.refused_clients += 1
+        conn = self._connection(client_id)
+        loop = getattr(self.server._websock_server, "_background_event_loop", None)
+        if conn is not None and loop is not None:
+            with contextlib.suppress(RuntimeError):
+                asyncio.run_coroutine_threadsafe(conn.close(1008, "not through the gate"),
+                                                 loop)
+
+    def upload_refused(self, peer: tuple, filename: str, size: int) -> None:
+        """The gate dropped an upload announced as ``size`` bytes: tell that tab."""
+        with self._lock:
+            cid = next((c for c, p in self._peer_of.items() if p == tuple(peer)), None)
+            session = self.sessions.get(cid) if cid is not None else None
+        if session is not None:
+            from .presets_panel import MAX_UPLOAD_BYTES
+
+            session.presets.say(f"{filename}: {size // 1024} kB is over the "
+                                f"{MAX_UPLOAD_BYTES // 1024} kB limit for a preset; not "
+                                "received", error=True)
+
     def close(self) -> None:
         with self._lock:
+            self._closed = True
             sessions, self.sessions = list(self.sessions.values()), {}
         for s in sessions:
             s.close()
         self.offload.close()
 
 
-def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = None,
-          ready: threading.Event | None = None, stop: threading.Event | None = None) -> int:
-    """Run the dashboard until SIGINT or SIGTERM (or ``stop`` is set)."""
+def _exit_after(seconds: float) -> threading.Timer:
+    """End the process in ``seconds`` unless it has ended by then (a daemon timer)."""
+
+    def force() -> None:
+        from . import offload
+
+        with contextlib.suppress(Exception):
+            offload.kill_all()
+        print("omnituner: stopped (forced: threads were still busy)", flush=True)
+        os._exit(0)
+
+    t = threading.Timer(seconds, force)
+    t.daemon = True
+    t.start()
+    return t
+
+
+def resolve_token(host: str, token: str | None) -> str | None:
+    """The token the server requires: the one given, else a new one beyond loopback.
+
+    An empty token means none, which only a loopback bind may have.
+    """
+    from .gate import is_loopback_host, new_token
+
+    loopback = is_loopback_host(host)
+    if token is None:
+        return None if loopback else new_token()
+    token = token.strip()
+    if not token:
+        if not loopback:
+            raise OmnitunerError(f"a token is required when serving {host} (beyond this "
+                                 "machine): give --token or $OMNITUNER_TOKEN, or leave "
+                                 "both unset to get a generated one")
+        return None
+    if len(token) < 8 or not token.isascii() or not token.isprintable() or " " in token \
+            or ";" in token or "," in token:
+        raise OmnitunerError("--token must be at least 8 printable ASCII characters "
+                             "without spaces, ';' or ','")
+    return token
+
+
+@dataclass
+class Running:
+    """A started dashboard: viser behind its gate. :meth:`close` stops both."""
+
+    server: object
+    dashboard: Dashboard
+    gate: object
+    url: str
+
+    def close(self) -> None:
+        self.dashboard.close()  # sessions first, so nothing is queued on a stopped server
+        self.gate.stop()
+        self.server.stop()
+
+
+def start(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | Path | None = None,
+          token: str | None = None, allow_origins: tuple[str, ...] = ()) -> Running:
+    """Start viser on a loopback ephemeral port and the gate on ``host:port``."""
     if not 0 < port < 65536:
         raise OmnitunerError(f"--port must be between 1 and 65535 (got {port})")
-    import viser
+    from .gate import Gate, bind
 
-    # python-control takes about 2 s to import; do it now, not in the first tab's session
-    threading.Thread(target=lambda: __import__("control"), daemon=True).start()
+    token = resolve_token(host, token)
+    sock = bind(host, port)  # fails at once, with a message, on a bad or foreign address
     try:
-        server = viser.ViserServer(host=host, port=port, verbose=False, label="omnituner")
-    except OSError as exc:
-        raise OmnitunerError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-    server.scene.set_up_direction("+z")
-    dashboard = Dashboard(server, Path(presets_dir) if presets_dir else None)
+        import viser
+
+        from .presets_panel import MAX_UPLOAD_BYTES
+
+        # python-control takes about 2 s to import: now, not in the first tab's session
+        threading.Thread(target=lambda: __import__("control"), daemon=True).start()
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its own,
+            server = viser.ViserServer(host="127.0.0.1", port=0,  # inner port
+                                       verbose=False, label="omnituner")
+        server.scene.set_up_direction("+z")
+        dashboard = Dashboard(server, Path(presets_dir) if presets_dir else None)
+        gate = Gate(sock, server.get_port(), token, tuple(allow_origins),
+                    max_upload=MAX_UPLOAD_BYTES, on_upload_refused=dashboard.upload_refused)
+        dashboard.gate = gate
+        gate.start()
+    except BaseException:
+        sock.close()
+        raise
+    shown = "127.0.0.1" if host in ("0.0.0.0", "", "::") else host
+    shown = f"[{shown}]" if ":" in shown else shown
+    query = f"/?token={token}" if token else ""
+    return Running(server, dashboard, gate, f"http://{shown}:{gate.port}{query}")
+
+
+def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = None,
+          ready: threading.Event | None = None, stop: threading.Event | None = None,
+          token: str | None = None, allow_origins: tuple[str, ...] = ()) -> int:
+    """Run the dashboard until SIGINT or SIGTERM (or ``stop`` is set)."""
+    from .gate import is_loopback_host
+
+    running = start(host, port, presets_dir, token, allow_origins)
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
+        def on_signal(*_a) -> None:
+            if not stop.is_set():
+                stop.set()
+                _exit_after(STOP_DEADLINE)
+
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
-    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-    actual = server.get_port()
-    if actual != port:
-        print(f"omnituner: port {port} is busy, using {actual}", file=sys.stderr)
-    print(f"omnituner dashboard: http://{shown}:{actual}", flush=True)
-    print(f"omnituner: presets folder {dashboard.library.folder}", flush=True)
+            signal.signal(sig, on_signal)
+    if running.gate.port != port:
+        print(f"omnituner: port {port} is busy, using {running.gate.port}", file=sys.stderr)
+    print(f"omnituner dashboard: {running.url}", flush=True)
+    if not is_loopback_host(host):
+        print(f"omnituner: serving {host} beyond this machine; the token above is required",
+              flush=True)
+    print(f"omnituner: presets folder {running.dashboard.library.folder}", flush=True)
     if ready is not None:
         ready.set()
     try:
         while not stop.wait(0.5):
             pass
     finally:
-        dashboard.close()  # sessions first, so nothing is queued on a stopped server
-        server.stop()
+        running.close()
     print("omnituner: stopped", flush=True)
     return 0

@@ -77,9 +77,14 @@ def presets_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("presets")
 
 
+#: The browser tests' server requires a token, so every page goes through the gate's
+#: token check (``?token=`` once, then its cookie, on the page and on the websocket).
+BROWSER_TOKEN = "browser-test-token-0123456789"
+
+
 @pytest.fixture(scope="session")
 def server(presets_dir):
-    s = Server("--presets", str(presets_dir))
+    s = Server("--presets", str(presets_dir), "--token", BROWSER_TOKEN)
     yield s
     s.stop()
 

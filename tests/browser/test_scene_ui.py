@@ -23,16 +23,11 @@ pytestmark = pytest.mark.browser
 
 @pytest.fixture
 def in_process(tmp_path):
-    import viser
+    from app.server import start
 
-    from app.server import Dashboard
-
-    port = free_port()
-    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
-    dash = Dashboard(server, tmp_path)
-    yield f"http://127.0.0.1:{port}", dash
-    dash.close()
-    server.stop()
+    running = start("127.0.0.1", free_port(), tmp_path)
+    yield running.url, running.dashboard
+    running.close()
 
 
 def test_dropping_the_target_gizmo_reruns_the_step(browser, in_process):
