@@ -20,3 +20,7 @@ class SingularLayoutError(ConfigError):
 
 class PresetError(OmnitunerError):
     """A preset file cannot be read, parsed or validated."""
+
+
+class BudgetError(ConfigError):
+    """A simulation would take more integration steps than one simulation may."""

@@ -19,9 +19,9 @@ import numpy as np
 from ._backend import VECTOR, Backend
 from .config import Config
 from .controller import PDController
-from .errors import ConfigError
+from .errors import BudgetError, ConfigError
 from .metrics import AXES, AxisMetrics, batch_axis_metrics, pose_metrics
-from .plants import ModelPlant, make_plant
+from .plants import ModelPlant, make_plant, rk4_steps
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -97,12 +97,46 @@ def _run(plant, controller, camera: Camera, samples: int, open_loop_u=None):
     return poses, vels, meas, us
 
 
+#: Most integration steps one simulation may take (pymunk substeps, or RK4 steps of the
+#: exact and paper models, over the whole step). About 0.5 s on pymunk and 3 s on the
+#: exact model on one core; the default step takes 3,000 (pymunk) or 450 (exact).
+MAX_INTEGRATION_STEPS = 100_000
+
+
+def integration_steps(config: Config, model: str | None = None) -> int:
+    """How many integration steps one simulation of ``config`` takes on ``model``."""
+    model = model or config.plant.model
+    per_period = config.plant.substeps if model == "pymunk" else rk4_steps(config)
+    return config.samples * per_period
+
+
+def check_budget(config: Config, model: str | None = None) -> None:
+    """Refuse, naming the settings, a simulation over :data:`MAX_INTEGRATION_STEPS`."""
+    model = model or config.plant.model
+    steps = integration_steps(config, model)
+    if steps <= MAX_INTEGRATION_STEPS:
+        return
+    c, p = config.controller, config.plant
+    if model == "pymunk":
+        per = f"plant.substeps = {p.substeps}"
+    else:
+        per = (f"{rk4_steps(config)} RK4 steps per period, set by robot.mass = "
+               f"{config.robot.mass:g} kg, robot.inertia = {config.robot.inertia:g} kg m^2"
+               + (" and plant.roller_ripple" if p.roller_ripple else ""))
+    raise BudgetError(
+        f"this simulation needs {steps:,} integration steps, over the budget of "
+        f"{MAX_INTEGRATION_STEPS:,}: step.duration = {config.step.duration:g} s at "
+        f"controller.rate_hz = {c.rate_hz:g} Hz is {config.samples:,} periods, times "
+        f"{per}; lower one of them")
+
+
 def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> SimResult:
     """The step response of ``config`` on its plant (``config.plant.model``).
 
     With ``open_loop_voltages`` (one per wheel) the voltages are held for the whole
     ``step.duration`` and no controller runs.
     """
+    check_budget(config)
     n = config.samples + 1
     t = np.arange(n) * config.controller.period
     plant = make_plant(config)
@@ -188,6 +222,7 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     if targets is not None:
         tgt = tuple(targets[:, j].copy() for j in range(3))
     model = "paper" if config.plant.model == "paper" else "exact"
+    check_budget(config, model)
     start = tuple(np.full(B, v) for v in config.step.start)
     n = config.samples + 1
     t = np.arange(n) * config.controller.period
