@@ -21,6 +21,7 @@ from typing import Any
 from .errors import ConfigError
 from .kinematics import check_layout
 from .limits import LIMITS, POSE_LIMITS
+from .textnum import got as _got
 from .textnum import parse_float, parse_int, shown
 
 MODELS = ("pymunk", "exact", "paper")
@@ -31,30 +32,30 @@ MIN_WHEELS, MAX_WHEELS = 3, 6
 
 def _finite(name: str, value: float) -> None:
     if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be a number (got {value!r})")
+        raise ConfigError(f"{name} must be a number (got {_got(value)})")
     if not math.isfinite(value):
-        raise ConfigError(f"{name} must be a finite number (got {value!r})")
+        raise ConfigError(f"{name} must be a finite number (got {_got(value)})")
 
 
 def _positive(name: str, value: float, upper: float | None = None) -> None:
     _finite(name, value)
     if value <= 0:
-        raise ConfigError(f"{name} must be > 0 (got {value!r})")
+        raise ConfigError(f"{name} must be > 0 (got {_got(value)})")
     if upper is not None and value > upper:
-        raise ConfigError(f"{name} must be at most {upper:g} (got {value!r})")
+        raise ConfigError(f"{name} must be at most {upper:g} (got {_got(value)})")
 
 
 def _non_negative(name: str, value: float, upper: float | None = None) -> None:
     _finite(name, value)
     if value < 0:
-        raise ConfigError(f"{name} must be >= 0 (got {value!r})")
+        raise ConfigError(f"{name} must be >= 0 (got {_got(value)})")
     if upper is not None and value > upper:
-        raise ConfigError(f"{name} must be at most {upper:g} (got {value!r})")
+        raise ConfigError(f"{name} must be at most {upper:g} (got {_got(value)})")
 
 
 def _integer(name: str, value: int, lo: int, hi: int) -> None:
     if not isinstance(value, int) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be an integer (got {value!r})")
+        raise ConfigError(f"{name} must be an integer (got {_got(value)})")
     if not lo <= value <= hi:
         raise ConfigError(f"{name} must be between {lo} and {hi} (got {value})")
 
@@ -66,18 +67,19 @@ def _ranged(name: str, value: float) -> None:
 
 def _ranged_int(name: str, value: int) -> None:
     if not isinstance(value, int) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be an integer (got {value!r})")
+        raise ConfigError(f"{name} must be an integer (got {_got(value)})")
     _ranged(name, value)
 
 
 def _choice(name: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
-        raise ConfigError(f"{name} must be one of {', '.join(choices)} (got {value!r})")
+        raise ConfigError(f"{name} must be one of {', '.join(choices)} (got {_got(value)})")
 
 
 def _pose(name: str, value: tuple[float, ...]) -> None:
     if not isinstance(value, tuple) or len(value) != 3:
-        raise ConfigError(f"{name} must be three numbers x [m], y [m], theta [rad] (got {value!r})")
+        raise ConfigError(f"{name} must be three numbers x [m], y [m], theta [rad] "
+                          f"(got {_got(value)})")
     for axis, v, r in zip(("x", "y", "theta"), value, POSE_LIMITS, strict=True):
         r.check(f"{name}.{axis}", v)
 
@@ -322,7 +324,7 @@ def _coerce(name: str, default: Any, value: Any) -> Any:
     """A JSON value checked against the type of the field's default."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ConfigError(f"{name} must be true or false (got {value!r})")
+            raise ConfigError(f"{name} must be true or false (got {_got(value)})")
         return value
     if isinstance(value, int) and not isinstance(value, bool) and \
             value.bit_length() > _LONGEST_INT_BITS:
@@ -330,25 +332,25 @@ def _coerce(name: str, default: Any, value: Any) -> Any:
         raise ConfigError(f"{name} is far out of range (an integer of about {digits} digits)")
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{name} must be an integer (got {value!r})")
+            raise ConfigError(f"{name} must be an integer (got {_got(value)})")
         return value
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{name} must be a number (got {value!r})")
+            raise ConfigError(f"{name} must be a number (got {_got(value)})")
         return float(value)
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ConfigError(f"{name} must be a string (got {value!r})")
+            raise ConfigError(f"{name} must be a string (got {_got(value)})")
         return value
     if isinstance(default, tuple):
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{name} must be a list of numbers (got {value!r})")
+            raise ConfigError(f"{name} must be a list of numbers (got {_got(value)})")
         out = []
         if len(value) > MAX_WHEELS * 4:
             raise ConfigError(f"{name} must be a short list of numbers (got {len(value)})")
         for i, v in enumerate(value):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"{name}[{i}] must be a number (got {v!r})")
+                raise ConfigError(f"{name}[{i}] must be a number (got {_got(v)})")
             if isinstance(v, int) and v.bit_length() > _LONGEST_INT_BITS:
                 raise ConfigError(f"{name}[{i}] is an integer far out of range")
             out.append(float(v))

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 from .errors import ConfigError
+from .textnum import got as _got
 
 
 @dataclass(frozen=True)
@@ -29,9 +30,9 @@ class Range:
     def check(self, key: str, value: float) -> None:
         """Refuse a non-finite value or one outside the range, naming ``key``."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{key} must be a number (got {value!r})")
+            raise ConfigError(f"{key} must be a number (got {_got(value)})")
         if not math.isfinite(value):
-            raise ConfigError(f"{key} must be a finite number (got {value!r})")
+            raise ConfigError(f"{key} must be a finite number (got {_got(value)})")
         if not self.contains(value):
             unit = f" {self.unit}" if self.unit else ""
             raise ConfigError(f"{key} must be between {self.lo:g} and {self.hi:g}{unit} "

@@ -20,11 +20,20 @@ MAX_NUMBER_CHARS = 64
 _INT = re.compile(r"[+-]?[0-9]+", re.ASCII)
 _FLOAT = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
 _SPACE = " \t"
+_NON_FINITE = {"nan", "inf", "infinity"}
 
 
 def shown(text: str, longest: int = 40) -> str:
     """``text`` quoted for a one-line message, cut to ``longest`` characters."""
     return repr(text if len(text) <= longest else text[:longest] + "...")
+
+
+def got(value: object, longest: int = 40) -> str:
+    """``repr(value)`` for a one-line message, cut to about ``longest`` characters."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
+    text = repr(value)
+    return text if len(text) <= longest else text[:longest] + "..."
 
 
 def parse_int(text: str, name: str) -> int:
@@ -38,6 +47,8 @@ def parse_int(text: str, name: str) -> int:
 def parse_float(text: str, name: str) -> float:
     """``text`` as a finite number, or a ConfigError naming ``name``."""
     body = text.strip(_SPACE)
+    if body.lower().lstrip("+-") in _NON_FINITE:
+        raise ConfigError(f"{name} must be a finite number (got {shown(text)})")
     if len(body) > MAX_NUMBER_CHARS or not _FLOAT.fullmatch(body):
         raise ConfigError(f"{name} must be a number (got {shown(text)})")
     value = float(body)

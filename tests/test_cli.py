@@ -72,7 +72,7 @@ def test_runout_json_and_table(capsys):
     (["simulate", "--open-loop", "--voltages", "a,b"], "comma-separated"),
     (["runout", "--radius-mm", "30", "--rollers", "x"], "--rollers"),
     (["runout", "--radius-mm", "-3", "--rollers", "12"], "--radius-mm"),
-    (["kinematics", "--theta", "abc"], "invalid float"),
+    (["kinematics", "--theta", "abc"], "must be a number (got 'abc')"),
 ])
 def test_errors_are_one_line_and_exit_2(capsys, argv, match):
     with pytest.raises(SystemExit) if argv[-1] == "abc" else _nothing() as exc:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from sim.errors import OmnitunerError
 
 from . import analyze, kinematics, preset, runout, serve, simulate, tune
-from .common import EXIT_USAGE, Parser
+from .common import EXIT_USAGE, Parser, one_line
 
 #: The command modules, in the order ``omnituner --help`` lists them.
 COMMANDS = (kinematics, simulate, runout, tune, analyze, preset, serve)
@@ -35,7 +35,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except OmnitunerError as exc:
-        print(f"omnituner: error: {exc}", file=sys.stderr)
+        print(f"omnituner: error: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130

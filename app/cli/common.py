@@ -12,11 +12,24 @@ from typing import Any, NoReturn
 EXIT_USAGE = 2
 
 
+#: Longest error message printed [characters]; a longer one (echoing a huge value, say)
+#: keeps its start and end.
+MAX_MESSAGE = 400
+
+
+def one_line(message: str) -> str:
+    """``message`` on one line of at most :data:`MAX_MESSAGE` characters."""
+    text = " ".join(message.split())
+    if len(text) > MAX_MESSAGE:
+        text = text[:MAX_MESSAGE - 80] + " ... " + text[-75:]
+    return text
+
+
 class Parser(argparse.ArgumentParser):
     """argparse that reports a usage error as one line."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {one_line(message)}\n")
 
 
 def number(text: str) -> float:

@@ -17,7 +17,7 @@ MIN_ROLLERS, MAX_ROLLERS = 3, 200
 def _parse_rollers(text: str) -> list[int]:
     """``22`` or ``8-30``: checked against the bounds before any list is built."""
     from sim.errors import ConfigError
-    from sim.textnum import parse_int
+    from sim.textnum import parse_int, shown
 
     body = text.strip(" \t")
     lo_text, sep, hi_text = body.partition("-") if not body.startswith("-") else (body, "", "")
@@ -26,13 +26,13 @@ def _parse_rollers(text: str) -> list[int]:
         b = parse_int(hi_text, "--rollers") if sep else a
     except ConfigError:
         raise OmnitunerError(
-            f"--rollers must be a count like 22 or a range like 8-30 (got {text!r})") from None
+            f"--rollers must be a count like 22 or a range like 8-30 (got {shown(text)})") from None
     for n in (a, b):
         if not MIN_ROLLERS <= n <= MAX_ROLLERS:
             raise OmnitunerError(f"--rollers must be between {MIN_ROLLERS} and {MAX_ROLLERS} "
                                  f"(got {n})")
     if a > b:
-        raise OmnitunerError(f"--rollers range must run upwards, like 8-30 (got {text!r})")
+        raise OmnitunerError(f"--rollers range must run upwards, like 8-30 (got {shown(text)})")
     return list(range(a, b + 1))
 
 
