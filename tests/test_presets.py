@@ -235,25 +235,115 @@ configs = [load_preset("robopersia-2005", [f"controller.position.kp={k}"]) for k
 print("ready", flush=True)
 i = 0
 while True:
-    lib.save("busy", configs[i % 2], "x" * 5000)
+    lib.save("busy", configs[i % 2], "x" * 9000)
     i += 1
 """
 
+#: Kills that must land while a save is between its temporary file and the rename.
+KILLS_MID_WRITE = 5
+
+
+def _temporaries(folder) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(".tmp-"))
+
 
 def test_a_save_killed_midway_leaves_a_readable_library(library):
+    """SIGKILL a process that saves in a loop the moment its temporary file appears, until
+    five kills have landed mid-write (a temporary is left behind). Each time the preset
+    reads whole, every visible preset parses, and the next library removes the
+    temporary, and only it."""
     library.save("busy", cfg())
-    for delay in (0.05, 0.13, 0.21, 0.37):
+    landed = attempts = 0
+    while landed < KILLS_MID_WRITE:
+        attempts += 1
+        assert attempts <= 60, f"only {landed} of {attempts} kills landed mid-write"
         proc = subprocess.Popen([sys.executable, "-c", SAVER, str(library.folder)],
                                 stdout=subprocess.PIPE, text=True)
         assert proc.stdout.readline().strip() == "ready"
-        time.sleep(delay)
+        deadline = time.monotonic() + 20
+        while not _temporaries(library.folder) and time.monotonic() < deadline:
+            pass  # busy-wait: the kill must follow the temporary's creation at once
         proc.send_signal(signal.SIGKILL)
         proc.wait()
+        proc.stdout.close()
+        left = _temporaries(library.folder)
+        landed += bool(left)
         doc = read_preset(library.folder / "busy.json")
         assert doc["config"].controller.position.kp in (10.0, 90.0, 60.0)
         for p in library.folder.glob("*.json"):
-            json.loads(p.read_text())  # every visible preset file is whole
+            if not p.name.startswith("."):
+                json.loads(p.read_text())  # every visible preset file is whole
+        again = PresetLibrary(library.folder)  # a new library (a server start, say)
+        assert again.removed_temporaries == len(left)
+        assert _temporaries(library.folder) == []
     assert library.user_names() == ["busy"]
+
+
+def test_a_temporary_being_written_is_not_removed(library):
+    """Only the temporary of a dead writer goes: one whose lock is held stays."""
+    import fcntl
+
+    library.folder.mkdir(parents=True)
+    live = library.folder / ".tmp-live.json"
+    with open(live, "w") as f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        (library.folder / ".tmp-dead.json").write_text("{")
+        assert PresetLibrary(library.folder).removed_temporaries == 1
+        assert _temporaries(library.folder) == [".tmp-live.json"]
+
+
+def test_saved_files_are_readable_by_all_less_the_umask(library):
+    old = os.umask(0o022)
+    try:
+        path = library.save("shared", cfg())
+        assert path.stat().st_mode & 0o777 == 0o644
+        os.umask(0o077)
+        path = library.save("private", cfg())
+        assert path.stat().st_mode & 0o777 == 0o600
+    finally:
+        os.umask(old)
+
+
+@pytest.mark.parametrize("name", ["Robopersia-2005", "ROBOPERSIA-2005", " robopersia-2005 ",
+                                  "Symmetric-120"])
+def test_built_in_names_are_refused_in_any_case(library, name):
+    with pytest.raises(PresetError, match="built-in"):
+        library.save(name, cfg())
+    assert not library.folder.exists() or list(library.folder.iterdir()) == []
+
+
+def test_the_page_reads_only_names_the_library_lists(library, tmp_path):
+    library.save("mine", cfg("controller.position.kp=33"))
+    assert library.read_name("mine")["config"].controller.position.kp == 33
+    assert library.read_name("robopersia-2005")["name"]
+    outside = tmp_path / "outside.json"
+    outside.write_text(export(cfg(), "outside", "json"))
+    for bad in (str(outside), "/etc/passwd", "/dev/zero", "../presets/mine", "mine.json",
+                str(library.folder / "mine.json"), "x" * 5000):
+        with pytest.raises(PresetError, match="no preset named"):
+            library.read_name(bad)
+
+
+@pytest.mark.parametrize("make", ["fifo", "dev", "dir", "big", "socket"])
+def test_special_files_are_refused_at_once_without_reading(tmp_path, make):
+    import socket
+
+    path = tmp_path / "p.json"
+    if make == "fifo":
+        os.mkfifo(path)
+    elif make == "dev":
+        path = "/dev/zero"
+    elif make == "dir":
+        path.mkdir()
+    elif make == "big":
+        path.write_bytes(b" " * 1_000_001)
+    else:
+        s = socket.socket(socket.AF_UNIX)
+        s.bind(str(path))
+    # a blocking read of a FIFO without a writer would hang here; the test's own
+    # deadline is the process timeout of the suite
+    with pytest.raises(PresetError, match="not a regular file|larger than"):
+        read_preset(path)
 
 
 def test_cli_preset_commands(tmp_path, capsys):
