@@ -21,6 +21,8 @@ from typing import Any
 from .errors import ConfigError
 from .kinematics import check_layout
 from .limits import LIMITS, POSE_LIMITS
+from .textnum import got as _got
+from .textnum import parse_float, parse_int, shown
 
 MODELS = ("pymunk", "exact", "paper")
 MAPPINGS = ("projection", "decoupled", "compensated")
@@ -30,30 +32,30 @@ MIN_WHEELS, MAX_WHEELS = 3, 6
 
 def _finite(name: str, value: float) -> None:
     if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be a number (got {value!r})")
+        raise ConfigError(f"{name} must be a number (got {_got(value)})")
     if not math.isfinite(value):
-        raise ConfigError(f"{name} must be a finite number (got {value!r})")
+        raise ConfigError(f"{name} must be a finite number (got {_got(value)})")
 
 
 def _positive(name: str, value: float, upper: float | None = None) -> None:
     _finite(name, value)
     if value <= 0:
-        raise ConfigError(f"{name} must be > 0 (got {value!r})")
+        raise ConfigError(f"{name} must be > 0 (got {_got(value)})")
     if upper is not None and value > upper:
-        raise ConfigError(f"{name} must be at most {upper:g} (got {value!r})")
+        raise ConfigError(f"{name} must be at most {upper:g} (got {_got(value)})")
 
 
 def _non_negative(name: str, value: float, upper: float | None = None) -> None:
     _finite(name, value)
     if value < 0:
-        raise ConfigError(f"{name} must be >= 0 (got {value!r})")
+        raise ConfigError(f"{name} must be >= 0 (got {_got(value)})")
     if upper is not None and value > upper:
-        raise ConfigError(f"{name} must be at most {upper:g} (got {value!r})")
+        raise ConfigError(f"{name} must be at most {upper:g} (got {_got(value)})")
 
 
 def _integer(name: str, value: int, lo: int, hi: int) -> None:
     if not isinstance(value, int) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be an integer (got {value!r})")
+        raise ConfigError(f"{name} must be an integer (got {_got(value)})")
     if not lo <= value <= hi:
         raise ConfigError(f"{name} must be between {lo} and {hi} (got {value})")
 
@@ -65,18 +67,19 @@ def _ranged(name: str, value: float) -> None:
 
 def _ranged_int(name: str, value: int) -> None:
     if not isinstance(value, int) or isinstance(value, bool):
-        raise ConfigError(f"{name} must be an integer (got {value!r})")
+        raise ConfigError(f"{name} must be an integer (got {_got(value)})")
     _ranged(name, value)
 
 
 def _choice(name: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
-        raise ConfigError(f"{name} must be one of {', '.join(choices)} (got {value!r})")
+        raise ConfigError(f"{name} must be one of {', '.join(choices)} (got {_got(value)})")
 
 
 def _pose(name: str, value: tuple[float, ...]) -> None:
     if not isinstance(value, tuple) or len(value) != 3:
-        raise ConfigError(f"{name} must be three numbers x [m], y [m], theta [rad] (got {value!r})")
+        raise ConfigError(f"{name} must be three numbers x [m], y [m], theta [rad] "
+                          f"(got {_got(value)})")
     for axis, v, r in zip(("x", "y", "theta"), value, POSE_LIMITS, strict=True):
         r.check(f"{name}.{axis}", v)
 
@@ -347,31 +350,44 @@ def to_dict(config: Any) -> dict[str, Any]:
     return conv(config)
 
 
+#: Integers in a file longer than this are refused before any conversion [bits]
+#: (2**64: far beyond every range, and a float can hold it).
+_LONGEST_INT_BITS = 64
+
+
 def _coerce(name: str, default: Any, value: Any) -> Any:
     """A JSON value checked against the type of the field's default."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ConfigError(f"{name} must be true or false (got {value!r})")
+            raise ConfigError(f"{name} must be true or false (got {_got(value)})")
         return value
+    if isinstance(value, int) and not isinstance(value, bool) and \
+            value.bit_length() > _LONGEST_INT_BITS:
+        digits = int(value.bit_length() * math.log10(2)) + 1
+        raise ConfigError(f"{name} is far out of range (an integer of about {digits} digits)")
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{name} must be an integer (got {value!r})")
+            raise ConfigError(f"{name} must be an integer (got {_got(value)})")
         return value
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{name} must be a number (got {value!r})")
+            raise ConfigError(f"{name} must be a number (got {_got(value)})")
         return float(value)
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ConfigError(f"{name} must be a string (got {value!r})")
+            raise ConfigError(f"{name} must be a string (got {_got(value)})")
         return value
     if isinstance(default, tuple):
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{name} must be a list of numbers (got {value!r})")
+            raise ConfigError(f"{name} must be a list of numbers (got {_got(value)})")
         out = []
+        if len(value) > MAX_WHEELS * 4:
+            raise ConfigError(f"{name} must be a short list of numbers (got {len(value)})")
         for i, v in enumerate(value):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"{name}[{i}] must be a number (got {v!r})")
+                raise ConfigError(f"{name}[{i}] must be a number (got {_got(v)})")
+            if isinstance(v, int) and v.bit_length() > _LONGEST_INT_BITS:
+                raise ConfigError(f"{name}[{i}] is an integer far out of range")
             out.append(float(v))
         return tuple(out)
     raise ConfigError(f"{name} has an unsupported type")  # pragma: no cover
@@ -433,28 +449,26 @@ _FALSE = {"0", "false", "off", "no"}
 
 
 def _parse_text(name: str, default: Any, text: str) -> Any:
-    text = text.strip()
-    try:
-        if isinstance(default, bool):
-            low = text.lower()
-            if low in _TRUE:
-                return True
-            if low in _FALSE:
-                return False
-            raise ValueError
-        if isinstance(default, int):
-            return int(text)
-        if isinstance(default, float):
-            return float(text)
-        if isinstance(default, str):
-            return text
-        if isinstance(default, tuple):
-            return tuple(float(p) for p in text.split(",") if p.strip() != "")
-    except ValueError:
-        pass
     kinds = {bool: "on or off", int: "an integer", float: "a number", str: "text"}
     kind = kinds.get(type(default), "comma-separated numbers")
-    raise ConfigError(f"{name} must be {kind} (got {text!r})")
+    if isinstance(default, bool):
+        low = text.strip(" \t").lower()
+        if low in _TRUE:
+            return True
+        if low in _FALSE:
+            return False
+    elif isinstance(default, int):
+        return parse_int(text, name)
+    elif isinstance(default, float):
+        return parse_float(text, name)
+    elif isinstance(default, str):
+        return text.strip()
+    elif isinstance(default, tuple):
+        parts = [p for p in text.split(",") if p.strip(" \t") != ""]
+        if len(parts) > MAX_WHEELS * 4:
+            raise ConfigError(f"{name} must be {kind} (got {len(parts)} values)")
+        return tuple(parse_float(p, f"{name}[{i}]") for i, p in enumerate(parts))
+    raise ConfigError(f"{name} must be {kind} (got {shown(text)})")
 
 
 def parse_override(text: str) -> tuple[str, str]:

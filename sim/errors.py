@@ -28,3 +28,7 @@ class ExportError(OmnitunerError):
 
 class LogError(OmnitunerError):
     """A robot log cannot be used: missing column, bad value, wrong rate, unknown topic."""
+
+
+class BudgetError(ConfigError):
+    """A simulation would take more integration steps than one simulation may."""

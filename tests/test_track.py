@@ -20,7 +20,10 @@ WAYPOINTS = "t,x,y,theta\n0,0,0,0\n0.6,0.25,0.05,0.3\n1.4,0.3,0.4,-0.2\n2.0,-0.1
 
 
 def run(capsys, *argv):
-    code = main(list(argv))
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse refused a flag's value (one line, exit 2)
+        code = exc.code
     out = capsys.readouterr()
     return code, out.out, out.err
 
@@ -205,7 +208,8 @@ def test_bad_path_file_is_one_line_exit_2(tmp_path, capsys, content, message):
     (["--path", "/no/such/path.csv"], "does not exist"),
     (["--path", "spiral"], "neither a built-in path"),
     (["--path", "circle", "--size", "0"], "--size must be a number > 0"),
-    (["--path", "square", "--period", "nan"], "--period must be a number > 0"),
+    (["--path", "square", "--period", "nan"], "--period: must be a finite number"),
+    (["--path", "square", "--period", "1_0"], "--period: must be"),
 ])
 def test_bad_path_arguments_are_one_line_exit_2(capsys, argv, message):
     code, out, err = run(capsys, "track", *argv)

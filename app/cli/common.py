@@ -12,11 +12,46 @@ from typing import Any, NoReturn
 EXIT_USAGE = 2
 
 
+#: Longest error message printed [characters]; a longer one (echoing a huge value, say)
+#: keeps its start and end.
+MAX_MESSAGE = 400
+
+
+def one_line(message: str) -> str:
+    """``message`` on one line of at most :data:`MAX_MESSAGE` characters."""
+    text = " ".join(message.split())
+    if len(text) > MAX_MESSAGE:
+        text = text[:MAX_MESSAGE - 80] + " ... " + text[-75:]
+    return text
+
+
 class Parser(argparse.ArgumentParser):
     """argparse that reports a usage error as one line."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {one_line(message)}\n")
+
+
+def number(text: str) -> float:
+    """argparse ``type`` of a finite number written in plain ASCII decimal."""
+    from sim.errors import ConfigError
+    from sim.textnum import parse_float
+
+    try:
+        return parse_float(text, "the value")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("the value ")) from None
+
+
+def integer(text: str) -> int:
+    """argparse ``type`` of an integer written in plain ASCII digits."""
+    from sim.errors import ConfigError
+    from sim.textnum import parse_int
+
+    try:
+        return parse_int(text, "the value")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("the value ")) from None
 
 
 def add_presets_arg(p: argparse.ArgumentParser) -> None:
@@ -76,7 +111,7 @@ def add_executor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="with --executor dask: an existing scheduler, e.g. tcp://HOST:8786 "
                    "(default: start a local Dask cluster)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=integer, default=None, metavar="N",
                    help="worker processes of local or a started Dask cluster (default: cores)")
 
 
@@ -85,9 +120,9 @@ def add_box_args(p: argparse.ArgumentParser, samples: int = 16) -> None:
     p.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI",
                    help="vary a numeric config key over LO..HI, e.g. motor.u_max=10.8:12.6 "
                    "(repeatable; integer keys take whole values)")
-    p.add_argument("--samples", type=int, default=samples, metavar="N",
+    p.add_argument("--samples", type=integer, default=samples, metavar="N",
                    help=f"Latin-hypercube samples besides the corners (default {samples})")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube")
+    p.add_argument("--seed", type=integer, default=0, help="seed of the Latin hypercube")
     add_executor_args(p)
 
 

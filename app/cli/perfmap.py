@@ -69,14 +69,15 @@ def register(sub) -> None:
     p = sub.add_parser("map", help="the nonlinear Kp-Kd performance map (full simulations)")
     common.add_config_args(p)
     p.add_argument("--loop", choices=("position", "heading"), default="position")
-    p.add_argument("--n", type=int, default=40, help="cells along each axis (default 40)")
+    p.add_argument("--n", type=common.integer, default=40,
+                   help="cells along each axis (default 40)")
     p.add_argument("--kp-range", default=None, metavar="LO:HI",
                    help="Kp span (default: the gain limits)")
     p.add_argument("--kd-range", default=None, metavar="LO:HI",
                    help="Kd span (default: the gain limits)")
-    p.add_argument("--rise-time", type=float, default=0.5, help="target rise time [s]")
-    p.add_argument("--overshoot", type=float, default=10.0, help="overshoot ceiling [%%]")
-    p.add_argument("--settling-time", type=float, default=None, help="settling target [s]")
+    p.add_argument("--rise-time", type=common.number, default=0.5, help="target rise time [s]")
+    p.add_argument("--overshoot", type=common.number, default=10.0, help="overshoot ceiling [%%]")
+    p.add_argument("--settling-time", type=common.number, default=None, help="settling target [s]")
     p.add_argument("--robust", action="store_true",
                    help="each cell's worst case over the --vary box")
     common.add_box_args(p)

@@ -56,10 +56,10 @@ def register(sub) -> None:
     common.add_config_args(p)
     p.add_argument("--path", required=True, metavar="FILE|circle|square|figure8",
                    help="CSV of timed waypoints t,x,y,theta (s, m, m, rad) or a built-in path")
-    p.add_argument("--size", type=float, default=None, metavar="M",
+    p.add_argument("--size", type=common.number, default=None, metavar="M",
                    help=f"built-in path extent [m] (diameter, side, width; default "
                    f"{DEFAULT_SIZE:g})")
-    p.add_argument("--period", type=float, default=None, metavar="S",
+    p.add_argument("--period", type=common.number, default=None, metavar="S",
                    help=f"built-in path lap time [s] (default {DEFAULT_PERIOD:g})")
     common.add_json_arg(p, "print JSON: t, pose, reference, u, error, saturated_pct")
     p.set_defaults(func=cmd_track)

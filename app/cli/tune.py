@@ -52,9 +52,9 @@ def register(sub) -> None:
     p = sub.add_parser("tune", help="the paper's Kp-then-Kd tuning procedure")
     common.add_config_args(p)
     p.add_argument("--loop", choices=("position", "heading", "both"), default="both")
-    p.add_argument("--rise-time", type=float, default=0.5, help="target rise time [s]")
-    p.add_argument("--overshoot", type=float, default=10.0, help="overshoot ceiling [%%]")
-    p.add_argument("--settling-time", type=float, default=None, help="settling target [s]")
+    p.add_argument("--rise-time", type=common.number, default=0.5, help="target rise time [s]")
+    p.add_argument("--overshoot", type=common.number, default=10.0, help="overshoot ceiling [%%]")
+    p.add_argument("--settling-time", type=common.number, default=None, help="settling target [s]")
     p.add_argument("--robust", action="store_true",
                    help="judge each trial by its worst sample over the --vary box")
     common.add_box_args(p)
