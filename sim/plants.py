@@ -520,9 +520,11 @@ class TractionPlant(_WheelBook):
     def wheel_angles(self) -> list[float]:
         return []
 
-    def _f(self, s, mode, g):
+    @staticmethod
+    def _f(s, mats, g):
+        """Derivative of the body state, and the accelerations (a_x, a_y)."""
         th, vx, vy, om = s[2], s[3], s[4], s[5]
-        ax, ay, aw = self.C.accel(self.C.matrices(mode), vx, vy, om, g)
+        ax, ay, aw = Contacts.accel(mats, vx, vy, om, g)
         c, sn = math.cos(th), math.sin(th)
         return [c * vx - sn * vy, sn * vx + c * vy, om, ax + om * vy, ay - om * vx, aw], ax, ay
 
@@ -530,10 +532,11 @@ class TractionPlant(_WheelBook):
         """One RK4 step of the body and the exact exponential of the slipping rims;
         ``k1``: the derivative at s, if known. Returns (s1, w1, k1 at s1)."""
         f = self._f
-        k1, ax1, ay1 = k1 or f(s, mode, g)
-        k2, _, _ = f([a + 0.5 * dt * d for a, d in zip(s, k1, strict=True)], mode, g)
-        k3, _, _ = f([a + 0.5 * dt * d for a, d in zip(s, k2, strict=True)], mode, g)
-        k4, ax4, ay4 = f([a + dt * d for a, d in zip(s, k3, strict=True)], mode, g)
+        mats = self.C.matrices(mode)
+        k1, ax1, ay1 = k1 or f(s, mats, g)
+        k2, _, _ = f([a + 0.5 * dt * d for a, d in zip(s, k1, strict=True)], mats, g)
+        k3, _, _ = f([a + 0.5 * dt * d for a, d in zip(s, k2, strict=True)], mats, g)
+        k4, ax4, ay4 = f([a + dt * d for a, d in zip(s, k3, strict=True)], mats, g)
         s1 = [a + (dt / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
               for a, d1, d2, d3, d4 in zip(s, k1, k2, k3, k4, strict=True)]
         C = self.C
@@ -548,7 +551,7 @@ class TractionPlant(_WheelBook):
                 q0 = (aU[i] - C.mu * sg * (C.N0[i] + tx * ax1 + ty * ay1)) / C.beta
                 q1 = (aU[i] - C.mu * sg * (C.N0[i] + tx * ax4 + ty * ay4)) / C.beta
                 w1[i] = E * w[i] + (1.0 - E) * q0 + (q1 - q0) * (1.0 - phi)
-        return s1, w1, f(s1, mode, g)
+        return s1, w1, f(s1, mats, g)
 
     def _rim_decay(self, dt: float) -> tuple[float, float]:
         """(e^{-λ dt}, (1 - e^{-λ dt}) / (λ dt)) with λ = β / m_w (both 0 without rim mass)."""
@@ -608,7 +611,7 @@ class TractionPlant(_WheelBook):
                     a0 = C.settle(self.mode, self.s[3], self.s[4], self.s[5], aU)
                     mode = tuple(self.mode)
                 drive = a0[3]
-                k0 = self._f(self.s, mode, drive)
+                k0 = self._f(self.s, C.matrices(mode), drive)
                 g0 = self._events(self.s, self.w, mode, aU, k0)
                 a0 = None
             s1, w1, k1 = self._step(self.s, self.w, dt, mode, aU, drive, k0)
