@@ -32,6 +32,16 @@ shorter feasible N (a solve that stalls is taken as infeasible), never a longer 
 The lower bound that frames the search is the rest-to-rest time of a point mass with the
 largest standstill acceleration ``a_max = α max_U |Σ U_i D_i| / m`` (no back-EMF, the
 best direction): ``2 sqrt(d / a_max)``. The robot can never beat it.
+
+With ``plant.traction`` on, the move must also keep every wheel rolling: the wheel
+force ``f_i = α U_i - β v_i`` must stay within ``μ N_i`` (:mod:`sim.traction`: the
+static loads plus the load transfer of the body's acceleration) at both ends of every
+period. Each such bound adds a hinge residual ``max(0, |f_i| - μ N_i) / FORCE_TOL``
+to the least-squares problem, with its Jacobian from the same per-period derivatives
+chained forwards. The rim inertia is left out (the plant of the problem is ``exact``),
+and so is slipping on purpose: with one μ for rolling and slipping a slipping wheel
+passes no more than μ N either. The lower bound then uses ``min(a_max, μ g)``, since
+``|m a| = |Σ f_i D_i| <= Σ |f_i| <= μ Σ N_i = μ m g``.
 """
 
 from __future__ import annotations
@@ -66,6 +76,9 @@ FD_STEP = 1e-6
 #: the tolerances, where solves near the shortest N converge slowly): out of reach.
 STALL_EVALS, NEAR_STALL_EVALS, STALL_RATIO = 8, 25, 0.97
 MAX_EVALS = 250
+#: With traction on: a wheel force beyond mu N by this much [N] is one unit of residual
+#: (the certificate then holds each force within 5 % of it of mu N).
+FORCE_TOL = 0.2
 
 
 class UnreachableError(OmnitunerError):
@@ -131,12 +144,17 @@ def effective_target(config: Config) -> np.ndarray:
 def max_standstill_accel(config: Config) -> float:
     """a_max = α max_{|U_i| <= u_max} |Σ U_i D_i| / m [m/s²]: the largest acceleration
     at rest (no back-EMF). A zonotope's largest norm is at a vertex, so the 2^N
-    sign patterns suffice (N <= 6)."""
+    sign patterns suffice (N <= 6). With traction on, at most μ g."""
     d = drive_directions(config.robot.wheel_angles_deg)
     u = config.motor.u_max
     best = max(float(np.hypot(*(np.array(signs) @ d))) for signs in
                itertools.product((-1.0, 1.0), repeat=len(d)))
-    return config.motor.alpha * u * best / config.robot.mass
+    a_motor = config.motor.alpha * u * best / config.robot.mass
+    if config.plant.traction:
+        from .traction import GRAVITY
+
+        return min(a_motor, config.plant.friction_mu * GRAVITY)
+    return a_motor
 
 
 def lower_bound(config: Config) -> float:
@@ -163,6 +181,28 @@ class _Problem:
         self.tol = _tolerances(self.config)
         self._batch = ModelPlant(self.config, VECTOR, start=(np.zeros(1),) * 3)
         self.evals = 0
+        self.traction = self.config.plant.traction
+        if self.traction:
+            from .traction import wheel_loads
+
+            r, m = self.config.robot, self.config.motor
+            d = drive_directions(r.wheel_angles_deg)
+            self.p0 = np.column_stack([d, np.full(len(d), r.L)])  # v = P0 ν (body frame)
+            loads = wheel_loads(self.config)
+            self.n0 = loads.static
+            self.q = loads.transfer @ d.T / r.mass  # N = N0 + Q f (a_xy = Dᵀ f / m)
+            self.mu, self.alpha, self.beta = self.config.plant.friction_mu, m.alpha, m.beta
+
+    def forces(self, S: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """(2N, n) wheel forces at the start and the end of every period [N]."""
+        a_u = self.alpha * U
+        start = a_u - self.beta * S[:-1, 3:6] @ self.p0.T
+        end = a_u - self.beta * S[1:, 3:6] @ self.p0.T
+        return np.concatenate([start, end])
+
+    def excess(self, F: np.ndarray) -> np.ndarray:
+        """|f_i| - μ N_i for forces F (rows of n) [N]; <= 0 where the wheel can roll."""
+        return np.abs(F) - self.mu * (self.n0 + F @ self.q.T)
 
     def rollout(self, U: np.ndarray) -> np.ndarray:
         """(N+1, 6) plant states under the (N, n) voltages, from the start at rest."""
@@ -174,8 +214,12 @@ class _Problem:
         self.evals += 1
         return np.array(states)
 
-    def residual(self, S: np.ndarray) -> np.ndarray:
-        return (S[-1] - self.goal) / self.tol
+    def residual(self, S: np.ndarray, U: np.ndarray) -> np.ndarray:
+        r = (S[-1] - self.goal) / self.tol
+        if not self.traction:
+            return r
+        hinge = np.maximum(self.excess(self.forces(S, U)), 0.0) / FORCE_TOL
+        return np.concatenate([r, hinge.ravel()])
 
     def jacobian(self, S: np.ndarray, U: np.ndarray) -> np.ndarray:
         """∂ residual / ∂ U, shape (6, N n), from batched per-period central differences."""
@@ -196,7 +240,33 @@ class _Problem:
         for k in range(N - 1, -1, -1):
             J[:, k * n:(k + 1) * n] = P @ B[k]
             P = P @ A[k]
-        return J / self.tol[:, None]
+        J = J / self.tol[:, None]
+        if not self.traction:
+            return J
+        return np.vstack([J, self._force_jacobian(S, U, A, B)])
+
+    def _force_jacobian(self, S, U, A, B) -> np.ndarray:
+        """∂ hinge / ∂ U, shape (2 N n, N n): ∂s_k/∂U_j chained forwards, then
+        ∂f/∂U = α δ_jk - β P0 ∂ν/∂U and the hinge's slope sign(f) - μ Q where active."""
+        N, n = U.shape
+        sens = np.zeros((N + 1, N, 6, n))  # sens[k, j] = ∂s_k / ∂U_j
+        for k in range(N):
+            sens[k + 1] = np.einsum("ab,jbc->jac", A[k], sens[k])
+            sens[k + 1, k] += B[k]
+        dv = np.einsum("ia,kjac->kjic", self.p0, sens[:, :, 3:6, :])  # (N+1, N, n, n)
+        eye = self.alpha * np.eye(n)
+        df_start = -self.beta * dv[:-1]  # (N, N, n, n): period k's start, ∂/∂U_j
+        df_end = -self.beta * dv[1:]
+        for k in range(N):
+            df_start[k, k] += eye
+            df_end[k, k] += eye
+        df = np.concatenate([df_start, df_end])  # (2N, N, n_wheel, n_input)
+        F = self.forces(S, U)
+        active = self.excess(F) > 0  # (2N, n)
+        slope = (np.sign(F)[:, :, None] * np.eye(n)[None] - self.mu * self.q[None])  # (2N,n,n)
+        rows = np.einsum("kab,kjbc->kajc", slope, df)  # (2N, n, N, n)
+        rows = rows * active[:, :, None, None]
+        return rows.reshape(2 * N * n, N * n) / FORCE_TOL
 
 
 class _Stop(Exception):
@@ -216,7 +286,7 @@ def _solve_periods(problem: _Problem, N: int, U0: np.ndarray) -> tuple[float, np
         U = x.reshape(N, n)
         S = problem.rollout(U)
         cache["x"], cache["S"] = x.copy(), S
-        r = problem.residual(S)
+        r = problem.residual(S, U)
         worst = float(np.max(np.abs(r)))
         if worst < best[0]:
             best[0], best[1] = worst, U.copy()

@@ -356,3 +356,25 @@ def test_tuning_runs_on_the_traction_plant():
     for a, b in fast:  # where the gains ask for more than the floor gives, it is slower
         assert b.metrics["rise_time"] > a.metrics["rise_time"]
     assert grip.gains != free.gains
+
+
+def test_the_time_optimal_limit_keeps_every_wheel_rolling():
+    from sim.limit import FORCE_TOL, POSITION_TOL, _Problem, minimum_time
+
+    free = minimum_time(cfg())
+    config = traction("plant.friction_mu=0.6")
+    lim = minimum_time(config)
+    d = math.dist(config.step.start[:2], config.step.target[:2])
+    assert lim.lower_bound == pytest.approx(2 * math.sqrt(d / (0.6 * GRAVITY)))
+    assert lim.t_min > free.t_min + 0.1  # the floor costs time
+    problem = _Problem(config)
+    u = np.asarray(lim.u)
+    S = problem.rollout(u)
+    assert problem.excess(problem.forces(S, u)).max() <= 0.05 * FORCE_TOL
+    # replayed on the traction plant (no rim inertia, as in the problem) it barely slips
+    plant = TractionPlant(cfg("plant.model=exact", "plant.traction=on",
+                              "plant.friction_mu=0.6", *NO_RIM))
+    for row in u.tolist():
+        plant.advance(row)
+    assert max(plant.slip_time) <= 3 * config.controller.period
+    assert math.dist(plant.pose()[:2], config.step.target[:2]) < POSITION_TOL
