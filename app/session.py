@@ -15,17 +15,23 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
+import numpy as np
 import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.library import PresetLibrary
+from sim.limit import settle_time
 from sim.presets import DEFAULT_PRESET
 from sim.simulate import SimResult, simulate
+from sim.track import TrackResult, track
 
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
+from .panels.frequency import FrequencyPanel
+from .panels.limit import LimitPanel
 from .panels.motor import MotorPanel
+from .panels.path import PathPanel, PathSpec
 from .panels.perfmap import PerfMapPanel
 from .panels.plant import PlantPanel
 from .panels.presets import PresetsPanel
@@ -33,9 +39,10 @@ from .panels.robot import RobotPanel
 from .panels.step import StepPanel
 from .panels.tune import TuneHooks, TunePanel
 from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
-from .views.plots import SECONDS, axis_plot, runout_plot, voltage_plot
+from .views.figures import xy_image
+from .views.plots import SECONDS, axis_plot, runout_plot, tracking_error_plot, voltage_plot
 from .views.scene import RobotScene
-from .views.tables import metrics_table, status_line
+from .views.tables import metrics_table, status_line, tracking_table
 from .worker import LatestWins
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -50,6 +57,17 @@ class View:
 
     config: Config
     result: SimResult
+    seq: int
+
+
+@dataclass(frozen=True)
+class PathView:
+    """What one Path-mode request produced: the tracking run and its x-y picture."""
+
+    config: Config
+    track: TrackResult
+    path_name: str
+    xy: object  # RGB image of the path and the robot's trace
     seq: int
 
 
@@ -69,6 +87,9 @@ class TuningSession:
         self.error: str | None = None
         self._reference_label = "pinned"
         self.ghosts: list = []
+        self.optimal = None  # sim.limit.LimitResult of the current step, once computed
+        self.current_path: PathView | None = None
+        self._mode_shown = False  # the Response tab shows the Path widgets
         self.closed = False
         gui = client.gui
 
@@ -86,6 +107,7 @@ class TuningSession:
         self.motor.wheel_radius_mm = lambda: float(self.robot.radius.value)
         self.motor.apply.on_click(lambda _e: self._use_catalogue())
         self.plant = PlantPanel(gui, self.changed)
+        self.path = PathPanel(gui, self.changed)
         self.step = StepPanel(gui, self.changed)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
         self.envelope = None  # sim.robust.RobustResult over the Uncertainty box, or None
@@ -111,10 +133,12 @@ class TuningSession:
         self.panel = gui.add_panel()
         first = simulate(replace(self.preset_config,
                                  plant=replace(self.preset_config.plant, model="exact")))
+        cid = self.client.client_id
         with self.panel.add_tab("Response", viser.Icon.CHART_LINE):
             self.status = gui.add_html(status_line(first))
+            self.limit = LimitPanel(gui, self._limit_arrived, self.offload, name=f"limit-{cid}")
             self.metrics = gui.add_html(metrics_table(first))
-            with gui.add_folder("Compare"):
+            with gui.add_folder("Compare") as compare_folder:
                 self.compare = gui.add_button_group("Reference", ("Pin current", "Clear"))
                 self.compare_note = gui.add_markdown("No reference pinned.")
             self.compare.on_click(lambda e: self._compare(e.target.value))
@@ -124,6 +148,22 @@ class TuningSession:
                 self.axis_plots[axis] = gui.add_uplot(
                     p.data, p.series, title=f"{axis if axis != 'theta' else 'θ'} step response",
                     scales=SECONDS, aspect=PLOT_ASPECT)
+            # Path mode: the tracking metrics, the path in the plane, the error in time
+            self.track_metrics = gui.add_html("<div id='ot-track'></div>", visible=False)
+            self.xy_image = gui.add_image(np.full((260, 320, 3), 255, np.uint8), format="png",
+                                          visible=False)
+            zeros = np.zeros(2)
+            p = tracking_error_plot(np.array([0.0, 1.0]), zeros, zeros)
+            self.error_plot = gui.add_uplot(
+                p.data, p.series, title="Tracking error against time", aspect=PLOT_ASPECT,
+                scales={"x": {"time": False}, "mm": {"auto": True}, "deg": {"auto": True}},
+                axes=({"label": "t [s]"}, {"scale": "mm", "label": "position error [mm]"},
+                      {"scale": "deg", "side": 1, "label": "heading error [°]",
+                       "grid": {"show": False}}),
+                visible=False)
+        self._step_widgets = [self.limit.line, self.metrics, compare_folder,
+                              *self.axis_plots.values()]
+        self._path_widgets = [self.track_metrics, self.xy_image, self.error_plot]
         with self.panel.add_tab("Wheels", viser.Icon.ENGINE):
             p = voltage_plot(first)
             self.voltage_plot = gui.add_uplot(p.data, p.series, title="Wheel voltages U_i [V]",
@@ -133,7 +173,6 @@ class TuningSession:
                                              title="Run-out against roller count [mm]",
                                              scales=SECONDS, aspect=PLOT_ASPECT)
             self.runout_note = gui.add_markdown(self._runout_text(first.config))
-        cid = self.client.client_id
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):
             self.tune = TunePanel(gui, TuneHooks(
                 build_config=self.build_config,
@@ -153,6 +192,8 @@ class TuningSession:
         with self.panel.add_tab("Analysis", viser.Icon.CHART_DOTS):
             self.analysis = AnalysisPanel(gui, self.build_config, self.client.atomic,
                                           self.offload, name=f"analysis-{cid}")
+            self.frequency = FrequencyPanel(gui, self.build_config, self.client.atomic,
+                                            self.offload, name=f"frequency-{cid}")
         gui.main_panel.dock_left()
         gui.main_panel.set_width(400)
         self.panel.dock_right()
@@ -213,7 +254,7 @@ class TuningSession:
         except OmnitunerError as exc:
             self._show_error(str(exc))
             return
-        self.worker.submit((seq, config))
+        self.worker.submit((seq, config, self.path.value()))
         self.envelopes.schedule()
 
     def _config_now(self) -> Config:
@@ -292,8 +333,17 @@ class TuningSession:
 
     def refresh(self) -> None:
         """Redraw the current result (e.g. after the spec lines or ghosts changed)."""
-        if self.current is not None:
+        if self.path.path_mode:
+            if self.current_path is not None:
+                self._render_path(self.current_path)
+        elif self.current is not None:
             self._render(self.current, rerun_side=False)
+
+    def _limit_arrived(self, result) -> None:
+        """The time-optimal move of the current step (or None while it is recomputed)."""
+        self.optimal = result
+        if not self.path.path_mode:
+            self.refresh()
 
     def _load_preset(self, name: str, config: Config) -> None:
         self.preset_name, self.preset_config = name, config
@@ -333,14 +383,60 @@ class TuningSession:
             self._render(self.current)
 
     # -- worker side -------------------------------------------------------------------
-    def _compute(self, request: tuple[int, Config]) -> View:
-        seq, config = request
-        return View(config=config, result=simulate(config), seq=seq)
+    def _compute(self, request: tuple) -> View | PathView:
+        seq, config, *rest = request
+        spec: PathSpec | None = rest[0] if rest else None
+        if spec is None:
+            return View(config=config, result=simulate(config), seq=seq)
+        path = spec.build(config)
+        run = track(config, path)
+        return PathView(config=config, track=run, path_name=path.name,
+                        xy=xy_image(run.reference, run.pose), seq=seq)
 
-    def _deliver(self, request, view: View) -> None:
-        self.current = view
+    def _deliver(self, request, view: View | PathView) -> None:
         self.error = None
-        self._render(view)
+        # a result of the other mode (the mode changed while it ran) is kept, not drawn
+        if isinstance(view, PathView):
+            self.current_path = view
+            if self.path.path_mode:
+                self._render_path(view)
+            return
+        self.current = view
+        if not self.path.path_mode:
+            self._render(view)
+
+    def _show_mode(self, path_mode: bool) -> None:
+        if path_mode == self._mode_shown:
+            return
+        self._mode_shown = path_mode
+        for h in self._step_widgets:
+            h.visible = not path_mode
+        for h in self._path_widgets:
+            h.visible = path_mode
+
+    def _render_path(self, view: PathView) -> None:
+        if self.closed:
+            return
+        run = view.track
+        with self.client.atomic():
+            self._show_mode(True)
+            self.status.content = self._path_status(view)
+            self.track_metrics.content = tracking_table(run, view.path_name)
+            self.xy_image.image = view.xy
+            _update_plot(self.error_plot, tracking_error_plot(run.t, run.distance,
+                                                              run.heading_error))
+            self.scene.show_path(run, view.config)
+        self.analysis.schedule()
+        self.frequency.schedule()
+
+    def _path_status(self, view: PathView) -> str:
+        c = view.config
+        ff = "on" if c.controller.feedforward else "off"
+        text = (f"● following {view.path_name} for {c.step.duration:g} s on "
+                f"{c.plant.model}; feed-forward {ff}")
+        html_ = status_line(None, self.error)
+        return (html_ + f'<div class="ot-status ot-ok" id="ot-status" data-mode="path">'
+                f"{text}</div>")
 
     def _failed(self, request, exc: BaseException) -> None:
         msg = str(exc) if isinstance(exc, OmnitunerError) else \
@@ -353,13 +449,15 @@ class TuningSession:
         self.status.content = status_line(result, message)
 
     def _render(self, view: View, rerun_side: bool = True) -> None:
-        if self.closed:  # the tab is gone: nothing to draw
+        if self.closed or self.path.path_mode:  # gone, or showing a path
             return
         result = view.result
         ref = self.reference.result if self.reference is not None else None
         ghosts = tuple(self.ghosts)
         env = self.envelope
+        optimal = self.optimal
         with self.client.atomic():
+            self._show_mode(False)
             self.status.content = status_line(result, self.error)
             self.metrics.content = metrics_table(result, ref,
                                                  env.worst if env is not None else None)
@@ -367,15 +465,18 @@ class TuningSession:
             for axis, handle in self.axis_plots.items():
                 spec = self.tune.spec_lines(result.config, axis)
                 _update_plot(handle, axis_plot(result, axis, ref, spec, ghosts,
-                                               env.envelope[axis] if env is not None else None))
+                                               env.envelope[axis] if env is not None else None,
+                                               optimal))
             _update_plot(self.voltage_plot, voltage_plot(result))
             _update_plot(self.runout_plot, runout_plot(result.config.robot))
             self.runout_note.content = self._runout_text(result.config)
             self.robot.show_floor(result.config)
             self.scene.show(result, ref)
         if rerun_side:
+            self.limit.update(result.config, settle_time(result))
             self.tune.on_result(result)
             self.analysis.schedule()
+            self.frequency.schedule()
 
     def close(self) -> None:
         self.closed = True
@@ -385,6 +486,8 @@ class TuningSession:
         self.envelopes.close()
         self.perfmap.close()
         self.analysis.close()
+        self.frequency.close()
+        self.limit.close()
         self.scene.close()
 
 

@@ -123,10 +123,15 @@ class LimitResult:
 
     def summary(self) -> str:
         """One sentence for the page: 'the PD settles in 1.02 s; the robot could be …'."""
-        there = f"the robot could be there in {self.t_min:.2f} s"
-        if self.pd_settle_time is None:
-            return f"the PD does not settle; {there}"
-        return f"the PD settles in {self.pd_settle_time:.2f} s; {there} ({self.ratio:.1f}x)"
+        return limit_sentence(self.pd_settle_time, self.t_min)
+
+
+def limit_sentence(settle_time: float | None, t_min: float) -> str:
+    """'the PD settles in 1.02 s; the robot could be there in 0.61 s (1.7x)'."""
+    there = f"the robot could be there in {t_min:.2f} s"
+    if settle_time is None:
+        return f"the PD does not settle; {there}"
+    return f"the PD settles in {settle_time:.2f} s; {there} ({settle_time / t_min:.1f}x)"
 
 
 def exact_config(config: Config) -> Config:
@@ -316,14 +321,19 @@ def _resample(U: np.ndarray, N: int) -> np.ndarray:
     return np.column_stack([np.interp(s, np.arange(M), U[:, i]) for i in range(U.shape[1])])
 
 
-def _pd_settle_time(config: Config) -> float | None:
-    from .simulate import simulate
-
-    result = simulate(exact_config(config))
+def settle_time(result) -> float | None:
+    """A step response's settling time [s]: the latest of its moving axes' (2 % band),
+    None if it is unstable or some axis does not settle."""
     times = [m.settling_time for m in result.metrics.values() if m.status != "no step"]
     if not result.stable or any(t is None for t in times):
         return None
     return max(times, default=0.0)
+
+
+def _pd_settle_time(config: Config) -> float | None:
+    from .simulate import simulate
+
+    return settle_time(simulate(exact_config(config)))
 
 
 def replay(config: Config, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

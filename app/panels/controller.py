@@ -1,4 +1,4 @@
-"""The Controller folder: the two PD loops, rate, mapping, derivative."""
+"""The Controller folder: the two PD loops, rate, mapping, derivative, feed-forward."""
 
 from __future__ import annotations
 
@@ -42,8 +42,12 @@ class ControllerPanel:
                                                initial_value="measurement",
                                                hint="measurement: no kick on a set-point "
                                                "step (the paper's advice)")
+            self.feedforward = gui.add_checkbox("Velocity feed-forward", initial_value=False,
+                                                hint="Path mode: add (β/α) P̂(θ) ṙ, the "
+                                                "voltages that hold the path's velocity "
+                                                "against the back-EMF (no effect on a step)")
         self.handles = [self.kp, self.kd, self.limit, self.kp_h, self.kd_h, self.limit_h,
-                        self.rate, self.mapping, self.derivative]
+                        self.rate, self.mapping, self.derivative, self.feedforward]
         hook(self.handles, on_change)
 
     def value(self) -> ControllerConfig:
@@ -52,7 +56,7 @@ class ControllerPanel:
             heading=PDGains(float(self.kp_h.value), float(self.kd_h.value),
                             float(self.limit_h.value)),
             rate_hz=float(self.rate.value), mapping=str(self.mapping.value),
-            derivative=str(self.derivative.value))
+            derivative=str(self.derivative.value), feedforward=bool(self.feedforward.value))
 
     def show(self, c: ControllerConfig) -> None:
         for h, v in ((self.kp, c.position.kp), (self.kd, c.position.kd),
@@ -62,6 +66,7 @@ class ControllerPanel:
             h.value = float(v)
         self.mapping.value = c.mapping
         self.derivative.value = c.derivative
+        self.feedforward.value = bool(c.feedforward)
 
     def kd_handle(self, loop: str):
         """The Kd slider of ``loop`` ("position" or "heading")."""

@@ -33,6 +33,7 @@ BAND_FILL = {"x": ("rgba(31, 119, 180, 0.12)", "rgba(31, 119, 180, 0.28)"),
              "theta": ("rgba(214, 39, 40, 0.12)", "rgba(214, 39, 40, 0.28)")}
 BAND_EDGE = {"x": "rgba(31, 119, 180, 0.35)", "y": "rgba(44, 160, 44, 0.35)",
              "theta": "rgba(214, 39, 40, 0.35)"}
+OPTIMAL = "rgba(148, 60, 200, 0.85)"
 ROLLER_RANGE = range(6, 41)
 SECONDS = {"x": uplot.Scale(time=False)}
 
@@ -54,14 +55,16 @@ def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
 def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
               spec: tuple[float, float] | None = None,
               ghosts: tuple[Ghost, ...] = (),
-              envelope: AxisEnvelope | None = None) -> PlotData:
+              envelope: AxisEnvelope | None = None, optimal=None) -> PlotData:
     """Response of one axis with its set point, the reference ghost and spec lines.
 
     ``spec`` = (lower, upper) horizontal lines (the 90 % rise level and the overshoot
     ceiling of the tuning specs), optional. ``ghosts``: the traces of tuning trials
     (:func:`sim.tuning.ghost_trials`), drawn thin and light. ``envelope``: the spread
     over an uncertainty box (:func:`sim.robust.robust`), drawn as two bands, min-max
-    and 10-90 %, around the trace (series "band max/min/p90/p10", last).
+    and 10-90 %, around the trace (series "band max/min/p90/p10", last). ``optimal``:
+    the time-optimal move (:class:`sim.limit.LimitResult`, anything with ``t`` and
+    ``pose``), a dashed ghost held at its final pose after ``t_min``.
     """
     j = ("x", "y", "theta").index(axis)
     t = result.t
@@ -82,6 +85,10 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
     )
     data = [t, y, np.full_like(t, target), ghost, lo, hi]
     series = list(series)
+    if optimal is not None:
+        data.append(np.interp(t, optimal.t, optimal.pose[:, j]))
+        series.append(uplot.Series(label="time-optimal", stroke=OPTIMAL, width=2,
+                                   dash=(8, 4)))
     for i, g in enumerate(ghosts):
         col = np.where(np.isfinite(g.pose[:, j]), g.pose[:, j], 0.0)
         data.append(np.interp(t, g.t, col))
@@ -169,3 +176,65 @@ def runout_plot(robot: RobotConfig) -> PlotData:
                                                 stroke="#ff7f0e", width=2, filter=paper)),
     )
     return PlotData((n, values, values, values), series)
+
+
+#: uPlot scales of the Bode plots: ω on a log axis (distr 3), not clock time.
+LOG_OMEGA = {"x": uplot.Scale(time=False, distr=3, log=10)}
+
+
+def _nearest(omega: np.ndarray, w: float | None) -> tuple[int, ...]:
+    if w is None:
+        return ()
+    return (int(np.argmin(np.abs(np.log(omega / w)))),)
+
+
+def bode_plots(bode) -> tuple[PlotData, PlotData]:
+    """(magnitude, phase) of :class:`sim.frequency.Bode` against ω [rad/s] on a log axis,
+    with the 0 dB and -180° lines and the crossovers marked as points."""
+    w = bode.omega
+    m = bode.margins
+    mag = np.where(np.isfinite(bode.magnitude_db), bode.magnitude_db, 0.0)
+    phase = bode.phase_deg
+    # the -180° line nearest the phase at the phase crossover (the phase is unwrapped)
+    ref = -180.0
+    if m.phase_crossover is not None:
+        p = float(np.interp(np.log(m.phase_crossover), np.log(w), phase))
+        ref = -180.0 + 360.0 * round((p + 180.0) / 360.0)
+    gc, pc = _nearest(w, m.gain_crossover), _nearest(w, m.phase_crossover)
+
+    def marker(label: str, color: str, idx: tuple[int, ...]) -> uplot.Series:
+        return uplot.Series(label=label, stroke=color, width=0,
+                            points=uplot.Series_Points(show=True, size=9, fill=color,
+                                                       stroke=color, filter=idx))
+
+    no_points = uplot.Series_Points(show=False)
+
+    pm = "–" if m.phase_margin_deg is None else f"{m.phase_margin_deg:.3g}°"
+    gm = "–" if m.gain_margin_db is None else f"{m.gain_margin_db:.3g} dB"
+    mag_plot = PlotData(
+        (w, mag, np.zeros_like(w), mag, mag),
+        (uplot.Series(label="ω [rad/s]"),
+         uplot.Series(label="|L| [dB]", stroke="#1f77b4", width=2, points=no_points),
+         uplot.Series(label="0 dB", stroke=SETPOINT, width=1, dash=(6, 4), points=no_points),
+         marker(f"gain crossover {m.gain_crossover or 0:.3g} rad/s", "#2ca02c", gc),
+         marker(f"GM {gm}", "#ff7f0e", pc)))
+    phase_plot = PlotData(
+        (w, phase, np.full_like(w, ref), phase, phase),
+        (uplot.Series(label="ω [rad/s]"),
+         uplot.Series(label="arg L [°]", stroke="#d62728", width=2, points=no_points),
+         uplot.Series(label=f"{ref:g}°", stroke=SETPOINT, width=1, dash=(6, 4),
+                      points=no_points),
+         marker(f"PM {pm}", "#2ca02c", gc),
+         marker(f"phase crossover {m.phase_crossover or 0:.3g} rad/s", "#ff7f0e", pc)))
+    return mag_plot, phase_plot
+
+
+def tracking_error_plot(t: np.ndarray, distance: np.ndarray,
+                        heading_error: np.ndarray) -> PlotData:
+    """Tracking error against time: the distance to the path point [mm] and the heading
+    error [deg] on a second axis."""
+    return PlotData(
+        (t, 1000.0 * distance, np.degrees(heading_error)),
+        (uplot.Series(label="t [s]"),
+         uplot.Series(label="position error [mm]", stroke="#1f77b4", width=2, scale="mm"),
+         uplot.Series(label="heading error [°]", stroke="#d62728", width=1.5, scale="deg")))

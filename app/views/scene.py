@@ -57,6 +57,7 @@ class RobotScene:
                                 colors=(255, 140, 0), thickness=3.0, thickness_units="screen")
         self._path = None
         self._ref_path = None
+        self._track_path = None
         self._geometry: tuple | None = None
         self._robot_nodes: list = []
         self._on_target = on_target
@@ -119,6 +120,9 @@ class RobotScene:
         """Draw a new result and play it back from the start."""
         cfg = result.config
         self._build_robot(cfg.robot)
+        self.target.visible = True
+        if self._track_path is not None:
+            self._track_path.visible = False
         sx, sy, st = cfg.step.start
         self.start.position = (sx, sy, 0.0)
         self.start.wxyz = yaw_quat(st)
@@ -148,6 +152,36 @@ class RobotScene:
         self._result = result
         self._pose_at(len(result.t) - 1)
         self.replay(result, delay=PLAY_DELAY)
+
+    def show_path(self, track, config, show_target: bool = False) -> None:
+        """Draw a tracking run (:class:`sim.track.TrackResult`): the path as a dark line,
+        the robot's trace over it, and play the run back."""
+        self._build_robot(config.robot)
+        self.target.visible = show_target
+        ref = np.asarray(track.reference[:, :2], dtype=float)
+        lines = self._lines(ref, 0.003)
+        if self._track_path is None:
+            self._track_path = self.scene.add_line_segments(
+                "/track_path", lines, colors=(40, 40, 40), thickness=2.0,
+                thickness_units="screen")
+        else:
+            self._track_path.points = lines
+            self._track_path.visible = True
+        xy = np.asarray(track.pose[:, :2], dtype=float)
+        if self._path is None:
+            self._path = self.scene.add_line_segments("/path", self._lines(xy, 0.002),
+                                                      colors=(31, 119, 180), thickness=2.5,
+                                                      thickness_units="screen")
+        else:
+            self._path.points = self._lines(xy, 0.002)
+        if self._ref_path is not None:
+            self._ref_path.visible = False
+        x0, y0, t0 = (float(v) for v in track.reference[0])
+        self.start.position = (x0, y0, 0.0)
+        self.start.wxyz = yaw_quat(t0)
+        self._result = track
+        self._pose_at(len(track.t) - 1)
+        self.replay(track, delay=PLAY_DELAY)
 
     def replay(self, result: SimResult | None = None, delay: float = 0.0) -> None:
         if result is not None:

@@ -130,3 +130,35 @@ def status_line(result: SimResult | None, error: str | None = None) -> str:
                      f"⚠ {html.escape(error)}<br><small>The plots show the last valid "
                      "settings.</small></div>")
     return "".join(parts)
+
+
+TRACK_COLUMNS = (
+    ("rms_mm", "rms error [mm]"),
+    ("max_mm", "max error [mm]"),
+    ("heading_rms_deg", "heading rms [°]"),
+    ("saturated_pct", "saturated [%]"),
+)
+
+
+def tracking_table(track, path_name: str, reference=None) -> str:
+    """The tracking metrics of a :class:`sim.track.TrackResult` (cells carry
+    ``data-metric="track.<name>"``); with a reference run, the change against it."""
+    values = {"rms_mm": track.rms_mm, "max_mm": track.max_mm,
+              "heading_rms_deg": track.heading_rms_deg, "saturated_pct": track.saturated_pct}
+    ref = None
+    if reference is not None:
+        ref = {"rms_mm": reference.rms_mm, "max_mm": reference.max_mm,
+               "heading_rms_deg": reference.heading_rms_deg,
+               "saturated_pct": reference.saturated_pct}
+    head = "".join(f"<th>{html.escape(label)}</th>" for _, label in TRACK_COLUMNS)
+    cells = []
+    for key, _ in TRACK_COLUMNS:
+        v = values[key]
+        text = _num(v)
+        if ref is not None:
+            delta = v - ref[key]
+            text += f' <span class="delta">({"+" if delta >= 0 else ""}{_num(delta)})</span>'
+        cells.append(f'<td data-metric="track.{key}" data-value="{_value_attr(v)}">{text}</td>')
+    return (f'{_STYLE}<div style="overflow-x:auto"><table class="ot-metrics" '
+            f'id="ot-track-metrics"><thead><tr><th>path</th>{head}</tr></thead><tbody><tr>'
+            f"<td>{html.escape(path_name)}</td>{''.join(cells)}</tr></tbody></table></div>")

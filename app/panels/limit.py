@@ -1,0 +1,110 @@
+"""The physical limit on the Response tab: the time-optimal move as a ghost on the
+response plots, and one sentence comparing it with the PD.
+
+The minimum time (:func:`sim.limit.minimum_time`, about a second) depends on the robot,
+the motor, the rate and the step, not on the gains: it is recomputed on the panel's own
+worker (in the offload process when there is one) only when one of those changes and
+the settings have rested, so it never slows a slider drag. The sentence's PD settling
+time is the one of the response on screen, so a gain change updates it at once.
+"""
+
+from __future__ import annotations
+
+import html
+import threading
+from collections.abc import Callable
+from dataclasses import replace
+
+from sim.config import Config
+from sim.errors import OmnitunerError
+from sim.limit import LimitResult, limit_sentence, minimum_time
+
+from ..worker import LatestWins
+
+LIMIT_DELAY = 0.5  # [s] settings at rest before the minimum time is recomputed
+
+
+def limit_key(config: Config) -> tuple:
+    """What the minimum time depends on (not the gains, not the plant model)."""
+    c = config.controller
+    return (config.robot, config.motor, config.step, c.rate_hz)
+
+
+def limit_config(config: Config) -> Config:
+    """``config`` reduced to :func:`limit_key` (gains at their defaults): equal keys give
+    equal problems, and the offload process gets one picklable value."""
+    return replace(config, controller=replace(type(config.controller)(),
+                                              rate_hz=config.controller.rate_hz))
+
+
+class LimitPanel:
+    """The sentence ``#ot-limit`` and the time-optimal ghost handed to ``on_result``."""
+
+    def __init__(self, gui, on_result: Callable[[LimitResult | None], None], offload=None,
+                 name: str = "limit") -> None:
+        self._on_result = on_result
+        self._offload = offload
+        self.closed = False
+        self._timer: threading.Timer | None = None
+        self._key: tuple | None = None
+        self.result: LimitResult | None = None
+        self._settle: float | None = None
+        self._message = "computing the time-optimal move…"
+        self.line = gui.add_html(self._html())
+        self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
+
+    def _html(self) -> str:
+        if self.result is not None:
+            text = limit_sentence(self._settle, self.result.t_min)
+            attrs = (f' data-t-min="{self.result.t_min!r}" data-ratio='
+                     f'"{"" if self._settle is None else repr(self._settle / self.result.t_min)}"')
+        else:
+            text, attrs = self._message, ""
+        return (f'<div id="ot-limit"{attrs} style="font-size:0.85em;padding:2px 0">'
+                f"Physical limit (±u_max, exact model): {html.escape(text)}</div>")
+
+    def update(self, config: Config, settle_time: float | None) -> None:
+        """A new response is on screen: refresh the sentence, and the minimum time if
+        the problem changed."""
+        self._settle = settle_time
+        key = limit_key(config)
+        if key != self._key:
+            self._key = key
+            if self.result is not None:  # stale: the ghost would mislead
+                self.result = None
+                self._message = "computing the time-optimal move…"
+                self._on_result(None)
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = threading.Timer(LIMIT_DELAY, self.worker.submit, (limit_config(config),))
+            self._timer.daemon = True
+            self._timer.start()
+        self.line.content = self._html()
+
+    def _compute(self, config: Config) -> tuple[tuple, LimitResult]:
+        if self._offload is not None:
+            return limit_key(config), self._offload.run(minimum_time, config)
+        return limit_key(config), minimum_time(config)
+
+    def _show(self, config: Config, out: tuple[tuple, LimitResult]) -> None:
+        key, result = out
+        if self.closed or key != self._key:  # the settings moved on meanwhile
+            return
+        self.result = result
+        self.line.content = self._html()
+        self._on_result(result)
+
+    def _failed(self, config: Config, exc: BaseException) -> None:
+        if self.closed or limit_key(config) != self._key:
+            return
+        self.result = None
+        self._message = (str(exc) if isinstance(exc, OmnitunerError)
+                         else f"the minimum time failed: {exc.__class__.__name__}: {exc}")
+        self.line.content = self._html()
+        self._on_result(None)
+
+    def close(self) -> None:
+        self.closed = True
+        if self._timer is not None:
+            self._timer.cancel()
+        self.worker.close()
