@@ -135,8 +135,10 @@ def limit_sentence(settle_time: float | None, t_min: float) -> str:
 
 
 def exact_config(config: Config) -> Config:
-    """``config`` on the ``exact`` model without roller ripple (the problem's plant)."""
-    return replace(config, plant=replace(config.plant, model="exact", roller_ripple=False))
+    """``config`` on the ``exact`` model without roller ripple, traction or walls (the
+    problem's plant: rolling wheels, no slip)."""
+    return replace(config, plant=replace(config.plant, model="exact", roller_ripple=False,
+                                         traction=False, walls=False))
 
 
 def effective_target(config: Config) -> np.ndarray:
