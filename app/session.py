@@ -299,7 +299,9 @@ class TuningSession:
             self.motor.show(motor)
 
     def _action(self, which: str) -> None:
-        if which == "Replay" and self.current is not None:
+        if which == "Replay" and self.path.path_mode and self.current_path is not None:
+            self.scene.replay(self.current_path.track)
+        elif which == "Replay" and self.current is not None:
             self.scene.replay(self.current.result)
         elif which == "Reset to preset":
             with self._bulk_update():
