@@ -10,7 +10,7 @@ from sim.limit import minimum_time
 from sim.track import builtin_path, track
 
 from .conftest import shot
-from .ui import choose, metric, set_value, wait_metric_change
+from .ui import choose, metric, row, set_value, wait_metric_change
 
 pytestmark = pytest.mark.browser
 
@@ -34,7 +34,7 @@ def test_path_mode_shows_the_tracking_metrics(page):
     expected = track(config, builtin_path("figure8", 1.0, 4.0, config))
     assert float(new) == pytest.approx(expected.rms_mm, rel=1e-6)
     # the feed-forward brings the error down
-    page.locator("label", has_text="Velocity feed-forward").first.click()
+    row(page, "Velocity feed-forward").locator("input[type=checkbox]").first.click()
     assert float(wait_metric_change(page, "track.rms_mm", new)) < float(new)
     # back to the step: its table again
     choose(page, "Mode: step or path", "Step")
