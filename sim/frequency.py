@@ -24,7 +24,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Config
-from .linear import MAP_RANGE, frequency_grid, loop_frd, loop_parts, position_margins
+from .linear import (
+    MAP_RANGE,
+    Margins,
+    discrete_plant,
+    frequency_grid,
+    frequency_margins,
+    loop_frd,
+    loop_parts,
+    loop_transfer,
+    position_margins,
+)
 
 #: Kp values of the root locus.
 LOCUS_POINTS = 200
@@ -126,7 +136,10 @@ class FrequencyViews:
 def margins_of(config: Config) -> LoopMargins:
     """The position loop's margins as :func:`sim.linear.position_margins` reads them from
     the same frequency response (one computation for the views and ``analyze``)."""
-    m = position_margins(config)
+    return _loop_margins(position_margins(config))
+
+
+def _loop_margins(m: Margins) -> LoopMargins:
     gm = m.gain_margin
     gm_db = 20.0 * math.log10(gm) if math.isfinite(gm) and gm > 0 else None
     pm = m.phase_margin_deg
@@ -166,14 +179,15 @@ def nyquist(config: Config) -> Nyquist:
 
 
 def root_locus(config: Config, loop: str = "position", kp_max: float | None = None,
-               n: int = LOCUS_POINTS) -> RootLocus:
+               n: int = LOCUS_POINTS,
+               plant: tuple[np.ndarray, np.ndarray] | None = None) -> RootLocus:
     """Closed-loop poles as ``loop``'s Kp runs over [0, kp_max] with its Kd fixed."""
     if loop not in ("position", "heading"):
         raise ValueError("loop must be position or heading")
     c = config.controller
     g = getattr(c, loop)
     kp_max = kp_max or max(MAP_RANGE[loop][0], 1.2 * g.kp)
-    parts = loop_parts(config)
+    parts = loop_parts(config, plant=plant)
     other = "heading" if loop == "position" else "position"
     og = getattr(c, other)
     base = (parts.A0 + og.kp * parts.Akp[other] + og.kd * parts.Akd[other]
@@ -188,9 +202,17 @@ def root_locus(config: Config, loop: str = "position", kp_max: float | None = No
 
 
 def frequency_views(config: Config, loop: str = "position") -> FrequencyViews:
-    """Bode, Nyquist and root locus at once, from one frequency response."""
-    fr, omega, H = _response(config)
-    m = margins_of(config)
+    """Bode, Nyquist and root locus at once, from one frequency response: the loop
+    transfer is built once, its response drawn and its margins read off
+    (:func:`sim.linear.frequency_margins`, as :func:`sim.linear.position_margins` does)."""
+    import control
+
+    lt = loop_transfer(config)
+    omega = frequency_grid(config)
+    H = np.asarray(lt(omega), dtype=complex)
+    fr = control.frd(H, omega, dt=config.controller.period)
+    m = _loop_margins(frequency_margins(lt, config.controller.period))
     b = bode_from(config, fr, omega, H, m)
     nq = Nyquist(b.omega, _frozen(H.real), _frozen(H.imag), m)
-    return FrequencyViews(bode=b, nyquist=nq, locus=root_locus(config, loop))
+    return FrequencyViews(bode=b, nyquist=nq,
+                          locus=root_locus(config, loop, plant=discrete_plant(config)))
