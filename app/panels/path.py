@@ -2,31 +2,42 @@
 
 In Path mode the session runs :func:`sim.track.track` instead of a step response: the
 same controller with its set point moving along the path (circle, square or figure-8,
-starting at the step's start), for the step's duration.
+starting at the step's start, or an uploaded CSV of timed waypoints t,x,y,theta), for
+the step's duration.
 """
 
 from __future__ import annotations
 
+import html
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import viser
+
 from sim.config import Config
-from sim.track import BUILTIN_PATHS, Path, builtin_path
+from sim.errors import OmnitunerError
+from sim.track import BUILTIN_PATHS, MAX_PATH_BYTES, Path, PathError, builtin_path, parse_path_csv
 
 from ._widgets import hook
 
 MODES = ("Step", "Path")
+CSV_KIND = "uploaded CSV"
 
 
 @dataclass(frozen=True)
 class PathSpec:
-    """A built-in path: kind, extent [m] and lap time [s]."""
+    """A built-in path (kind, extent [m], lap time [s]) or an uploaded one (``csv``)."""
 
     kind: str
     size: float
     period: float
+    csv: Path | None = None
 
     def build(self, config: Config) -> Path:
+        if self.kind == CSV_KIND:
+            if self.csv is None:
+                raise PathError("upload a CSV of timed waypoints t,x,y,theta first")
+            return self.csv
         return builtin_path(self.kind, self.size, self.period, config)
 
 
@@ -36,14 +47,46 @@ class PathPanel:
                                      hint="Step: the step response; Path: follow a path "
                                      "with the same controller")
         with gui.add_folder("Path") as folder:
-            self.kind = gui.add_dropdown("Path shape", BUILTIN_PATHS, initial_value="circle")
+            self.kind = gui.add_dropdown("Path shape", (*BUILTIN_PATHS, CSV_KIND),
+                                         initial_value="circle")
             self.size = gui.add_slider("Path size [m]", min=0.2, max=3.0, step=0.05,
                                        initial_value=1.0,
                                        hint="circle: diameter; square: side; figure-8: width")
             self.period = gui.add_slider("Lap time [s]", min=1.0, max=20.0, step=0.5,
                                          initial_value=4.0)
+            self.upload = gui.add_upload_button("Upload path (.csv)", mime_type="text/csv",
+                                                icon=viser.Icon.UPLOAD,
+                                                hint="timed waypoints t,x,y,theta "
+                                                "(s, m, m, rad), one per line")
+            self.message = gui.add_html("")
         self.folder = folder
+        self._csv: Path | None = None
+        self._on_change = on_change
         hook([self.mode, self.kind, self.size, self.period], on_change)
+        self.upload.on_upload(lambda _e: self._uploaded())
+
+    def _uploaded(self) -> None:
+        f = self.upload.value
+        try:
+            if len(f.content) > MAX_PATH_BYTES:
+                raise PathError(f"{f.name} is larger than {MAX_PATH_BYTES // 1_000_000} MB")
+            try:
+                text = f.content.decode("utf-8-sig")
+            except UnicodeDecodeError:
+                raise PathError(f"{f.name} is not UTF-8 text") from None
+            path = parse_path_csv(text, f.name)
+        except OmnitunerError as exc:
+            self.message.content = (f'<div id="ot-path-message" style="color:#a4161a;'
+                                    f'font-size:0.85em">{html.escape(str(exc))}</div>')
+            return
+        self._csv = path
+        self.message.content = (
+            f'<div id="ot-path-message" style="font-size:0.85em">Loaded {html.escape(f.name)}: '
+            f"{len(path.t)} waypoints, t = {path.t[0]:g} to {path.t[-1]:g} s.</div>")
+        if self.kind.value != CSV_KIND:
+            self.kind.value = CSV_KIND  # its on_update asks for a run
+        else:
+            self._on_change()
 
     @property
     def path_mode(self) -> bool:
@@ -53,4 +96,5 @@ class PathPanel:
         """The path to follow, or None in Step mode."""
         if not self.path_mode:
             return None
-        return PathSpec(str(self.kind.value), float(self.size.value), float(self.period.value))
+        return PathSpec(str(self.kind.value), float(self.size.value), float(self.period.value),
+                        self._csv)

@@ -72,3 +72,28 @@ def test_the_physical_limit_is_said_and_drawn(page):
     assert "the PD settles in" in text
     assert f"the robot could be there in {expected.t_min:.2f} s" in text
     assert page.locator(".u-legend .u-series", has_text="time-optimal").count() == 3
+
+
+def test_an_uploaded_path_csv_is_followed(page, tmp_path):
+    from sim.track import parse_path_csv
+
+    choose(page, "Mode: step or path", "Path")
+    page.locator('[data-metric="track.rms_mm"]').wait_for(timeout=30_000)
+    old = metric(page, "track.rms_mm")
+    files = page.locator("input[type=file]")
+    upload = files.nth(files.count() - 1)  # the Path folder's, below the presets'
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x,y,theta\n0,0,0,0\n1,0.2,oops,0\n")
+    upload.set_input_files(str(bad))
+    page.locator("#ot-path-message", has_text="line 3: values must be numbers").wait_for(
+        timeout=15_000)
+    text = "t,x,y,theta\n0,0,0,0\n1,0.3,0,0\n2,0.3,0.3,0.5\n"
+    good = tmp_path / "waypoints.csv"
+    good.write_text(text)
+    upload.set_input_files(str(good))
+    page.locator("#ot-path-message", has_text="Loaded waypoints.csv: 3 waypoints").wait_for(
+        timeout=15_000)
+    new = wait_metric_change(page, "track.rms_mm", old)
+    config = load_preset("robopersia-2005")
+    expected = track(config, parse_path_csv(text))
+    assert float(new) == pytest.approx(expected.rms_mm, rel=1e-6)
