@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
+from viser import uplot
 
 from sim.config import Config
 from sim.errors import OmnitunerError
@@ -156,10 +157,12 @@ class TuningSession:
             p = tracking_error_plot(np.array([0.0, 1.0]), zeros, zeros)
             self.error_plot = gui.add_uplot(
                 p.data, p.series, title="Tracking error against time", aspect=PLOT_ASPECT,
-                scales={"x": {"time": False}, "mm": {"auto": True}, "deg": {"auto": True}},
-                axes=({"label": "t [s]"}, {"scale": "mm", "label": "position error [mm]"},
-                      {"scale": "deg", "side": 1, "label": "heading error [°]",
-                       "grid": {"show": False}}),
+                scales={"x": uplot.Scale(time=False), "mm": uplot.Scale(auto=True),
+                        "deg": uplot.Scale(auto=True)},
+                axes=(uplot.Axis(label="t [s]"),
+                      uplot.Axis(scale="mm", label="position error [mm]"),
+                      uplot.Axis(scale="deg", side=1, label="heading error [°]",
+                                 grid=uplot.Axis_Grid(show=False))),
                 visible=False)
         self._step_widgets = [self.limit.line, self.metrics, compare_folder,
                               *self.axis_plots.values()]
