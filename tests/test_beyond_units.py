@@ -29,7 +29,8 @@ def test_the_time_optimal_ghost_reaches_the_target_at_t_min_and_stays():
         after = r.t >= opt.t_min
         np.testing.assert_allclose(ghost[after], opt.pose[-1, j])
         assert abs(ghost[after][0] - c.step.target[j]) < 0.02
-    assert len(axis_plot(r, "x").series) == 6  # no ghost without a result
+    labels = [s["label"] for s in axis_plot(r, "x").series]
+    assert "time-optimal" not in labels  # no ghost without a result
 
 
 def test_bode_series_mark_the_crossovers():
