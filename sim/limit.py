@@ -53,10 +53,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ._backend import VECTOR
+from ._backend import VECTOR, wrap_angle
 from .config import Config
 from .errors import OmnitunerError
-from .kinematics import drive_directions
+from .kinematics import drive_directions, p_hat
 from .plants import ModelPlant
 
 #: The certificate: the replayed inputs end within these of the target, at rest.
@@ -144,8 +144,7 @@ def exact_config(config: Config) -> Config:
 def effective_target(config: Config) -> np.ndarray:
     """The target pose with the heading reached the short way, as the PD does."""
     s, g = config.step.start, config.step.target
-    dth = math.atan2(math.sin(g[2] - s[2]), math.cos(g[2] - s[2]))
-    return np.array([g[0], g[1], s[2] + dth])
+    return np.array([g[0], g[1], s[2] + wrap_angle(g[2] - s[2])])
 
 
 def max_standstill_accel(config: Config) -> float:
@@ -188,17 +187,20 @@ class _Problem:
         self.tol = _tolerances(self.config)
         self._batch = ModelPlant(self.config, VECTOR, start=(np.zeros(1),) * 3)
         self.evals = 0
-        self.traction = self.config.plant.traction
+        # the problem's plant rolls (no slip); with traction on, the wheel forces are
+        # held within the floor's friction instead
+        self.traction = config.plant.traction
+        self.alpha, self.beta = self.config.motor.alpha, self.config.motor.beta
         if self.traction:
             from .traction import wheel_loads
 
-            r, m = self.config.robot, self.config.motor
+            r = self.config.robot
             d = drive_directions(r.wheel_angles_deg)
-            self.p0 = np.column_stack([d, np.full(len(d), r.L)])  # v = P0 ν (body frame)
+            self.p0 = p_hat(r.wheel_angles_deg, r.L)  # v = P0 ν (body frame)
             loads = wheel_loads(self.config)
             self.n0 = loads.static
             self.q = loads.transfer @ d.T / r.mass  # N = N0 + Q f (a_xy = Dᵀ f / m)
-            self.mu, self.alpha, self.beta = self.config.plant.friction_mu, m.alpha, m.beta
+            self.mu = self.config.plant.friction_mu
 
     def forces(self, S: np.ndarray, U: np.ndarray) -> np.ndarray:
         """(2N, n) wheel forces at the start and the end of every period [N]."""

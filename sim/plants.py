@@ -28,7 +28,7 @@ import numpy as np
 
 from ._backend import SCALAR, Backend
 from .config import Config
-from .kinematics import drive_directions, symmetric_damping
+from .kinematics import drive_directions, p_hat, symmetric_damping
 from .runout import hub_height
 from .traction import ROLL, Contacts, TractionTrace
 
@@ -51,23 +51,25 @@ def rippled_force(alpha_u: Any, v: Any, phi: Any, beta: float, wheel: tuple, cos
 def damping_matrix(config: Config, model: str | None = None) -> np.ndarray:
     """A in ν̇ = A ν + G U + rotating-frame term, shape (3, 3) [1/s, m/s², ...]."""
     r = config.robot
-    model = model or config.plant.model
-    d = drive_directions(r.wheel_angles_deg)
-    p0 = np.column_stack([d, np.full(len(d), r.L)])  # P̂(0)
     minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
-    beta = config.motor.beta
+    return -config.motor.beta * minv @ damping_gram(config, model or config.plant.model)
+
+
+def damping_gram(config: Config, model: str) -> np.ndarray:
+    """K of the back-EMF damping β K (3x3): P̂(0)ᵀP̂(0), or for ``paper`` the symmetric
+    robot's (N/2) diag(1, 1, 2L²) of eq. (23)."""
+    r = config.robot
     if model == "paper":
-        return -beta * minv @ symmetric_damping(r.n_wheels, r.L)
-    return -beta * minv @ p0.T @ p0
+        return symmetric_damping(r.n_wheels, r.L)
+    p0 = p_hat(r.wheel_angles_deg, r.L)
+    return p0.T @ p0
 
 
 def input_matrix(config: Config) -> np.ndarray:
     """G in ν̇ = A ν + G U, shape (3, N): α M⁻¹ P̂(0)^T (the same for both models)."""
     r = config.robot
-    d = drive_directions(r.wheel_angles_deg)
-    p0 = np.column_stack([d, np.full(len(d), r.L)])
     minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
-    return config.motor.alpha * minv @ p0.T
+    return config.motor.alpha * minv @ p_hat(r.wheel_angles_deg, r.L).T
 
 
 def rk4_steps(config: Config) -> int:
@@ -103,14 +105,12 @@ def member_config(config: Config, params: dict[str, Any], i: int) -> Config:
 def _batch_matrices(config: Config, model: str, params: dict[str, Any]):
     """A (3x3) and G (3xN) with entries that are arrays over the batch ``params``.
 
-    A = -β M⁻¹ K (K = P̂(0)^T P̂(0), or (3/2) diag(1, 1, 2L²) for ``paper``) and
-    G = α M⁻¹ P̂(0)^T: the same matrices as :func:`damping_matrix` and
-    :func:`input_matrix`, with α, β, m and J per member.
+    A = -β M⁻¹ K (K of :func:`damping_gram`) and G = α M⁻¹ P̂(0)^T: the same matrices
+    as :func:`damping_matrix` and :func:`input_matrix`, with α, β, m and J per member.
     """
     r, m = config.robot, config.motor
-    d = drive_directions(r.wheel_angles_deg)
-    p0 = np.column_stack([d, np.full(len(d), r.L)])
-    K = 1.5 * np.diag([1.0, 1.0, 2.0 * r.L**2]) if model == "paper" else p0.T @ p0
+    p0 = p_hat(r.wheel_angles_deg, r.L)
+    K = damping_gram(config, model)
 
     def get(key: str, default: float) -> Any:
         return np.asarray(params[key], dtype=float) if key in params else default
@@ -118,7 +118,7 @@ def _batch_matrices(config: Config, model: str, params: dict[str, Any]):
     alpha, beta = get("motor.alpha", m.alpha), get("motor.beta", m.beta)
     minv = (1.0 / get("robot.mass", r.mass),) * 2 + (1.0 / get("robot.inertia", r.inertia),)
     A = [[-beta * minv[i] * float(K[i, j]) for j in range(3)] for i in range(3)]
-    G = [[alpha * minv[i] * float(p0[j, i]) for j in range(len(d))] for i in range(3)]
+    G = [[alpha * minv[i] * float(p0[j, i]) for j in range(r.n_wheels)] for i in range(3)]
     return A, G, alpha, beta, (minv[0], minv[2])
 
 
@@ -321,7 +321,7 @@ class PymunkPlant(_WheelBook):
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
         self.phi = [0.0] * self.n
-        p0 = np.column_stack([d, np.full(self.n, r.L)])  # P̂(0): rows [D_i, L]
+        p0 = p_hat(r.wheel_angles_deg, r.L)  # P̂(0): rows [D_i, L]
         # K ν = -β P0^T P0 ν: (F_bx, F_by, tau) of the back-EMF; G U = α P0^T U
         self.K = [[float(v) for v in row] for row in -self.beta * p0.T @ p0]
         self.G = [[float(v) for v in row] for row in self.alpha * p0.T]

@@ -32,7 +32,7 @@ import numpy as np
 
 from .config import Config
 from .errors import ConfigError
-from .kinematics import drive_directions, wheel_positions
+from .kinematics import drive_directions, p_hat, wheel_positions
 
 #: Standard gravity [m/s²].
 GRAVITY = 9.80665
@@ -129,7 +129,7 @@ def floor_acceleration(config: Config, directions_deg=None) -> FloorLimit:
     dirs = np.asarray(directions_deg, dtype=float)
     loads = wheel_loads(config)
     d = drive_directions(r.wheel_angles_deg)
-    p0 = np.column_stack([d, np.full(len(d), r.L)])
+    p0 = p_hat(r.wheel_angles_deg, r.L)
     n = len(d)
     acc = np.empty(len(dirs))
     which = np.empty(len(dirs), dtype=int)

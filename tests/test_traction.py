@@ -376,5 +376,5 @@ def test_the_time_optimal_limit_keeps_every_wheel_rolling():
                               "plant.friction_mu=0.6", *NO_RIM))
     for row in u.tolist():
         plant.advance(row)
-    assert max(plant.slip_time) <= 3 * config.controller.period
+    assert max(plant.slip_time) <= 3 * config.controller.period + 1e-9  # summed periods
     assert math.dist(plant.pose()[:2], config.step.target[:2]) < POSITION_TOL
