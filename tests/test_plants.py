@@ -211,3 +211,18 @@ def test_model_plant_runs_on_arrays_like_on_floats():
     for s, v in zip(scalar.pose(), vector.pose(), strict=True):
         assert v[0] == s and v[1] == s
     assert math.isfinite(scalar.pose()[0])
+
+
+def test_a_batch_with_constants_per_member_uses_the_same_paper_damping_for_any_wheel_count():
+    """The batch that varies α per member (identify, robust) builds its matrices itself:
+    its `paper` model must be eq. (23)'s (N/2) β damping, like a single run's."""
+    from sim.simulate import simulate_batch
+
+    angles = "0,90,180,-90"  # a symmetric 4-wheel robot
+    base = cfg("plant.model=paper", f"robot.wheel_angles_deg={angles}", "step.duration=1")
+    batch = simulate_batch(base, params={"motor.alpha": np.array([1.2, 1.6])})
+    for k, alpha in enumerate((1.2, 1.6)):
+        one = simulate(cfg("plant.model=paper", f"robot.wheel_angles_deg={angles}",
+                           "step.duration=1", f"motor.alpha={alpha}"))
+        # equal to integration accuracy (the batch shares the largest RK4 step count)
+        np.testing.assert_allclose(batch.pose[k], one.pose, atol=1e-6)
