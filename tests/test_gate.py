@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
-from tests.browser.conftest import Server
 from tests.rawclient import camera, open_ws
+from tests.support.browser import Server
 
 TOKEN = "test-token-0123456789"
 

@@ -15,7 +15,9 @@ from types import SimpleNamespace
 
 import pytest
 
-from .conftest import free_port, wait_ready
+from tests.support.browser import free_port
+
+from .conftest import wait_ready
 from .ui import metric, row
 
 pytestmark = pytest.mark.browser
