@@ -10,6 +10,7 @@ and scene in one ``client.atomic()`` update.
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -19,11 +20,12 @@ import numpy as np
 import viser
 from viser import uplot
 
-from sim.config import Config
+from sim.config import Config, StepConfig
 from sim.errors import OmnitunerError
 from sim.library import PresetLibrary
 from sim.limit import settle_time
 from sim.presets import DEFAULT_PRESET
+from sim.robotlog import RobotLog
 from sim.simulate import SimResult, simulate
 from sim.track import TrackResult, track
 
@@ -37,6 +39,7 @@ from .panels.perfmap import PerfMapPanel
 from .panels.plant import PlantPanel
 from .panels.presets import PresetsPanel
 from .panels.robot import RobotPanel
+from .panels.robot_data import RobotDataPanel
 from .panels.step import StepPanel
 from .panels.tune import TuneHooks, TunePanel
 from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
@@ -117,6 +120,13 @@ class TuningSession:
         self.envelopes = EnvelopeRunner(self.build_config, self.uncertainty.value,
                                         self._deliver_envelope, self._envelope_failed,
                                         self.offload, name=f"envelope-{client.client_id}")
+        self.robot_log: RobotLog | None = None
+        self._identified: dict[str, tuple] = {}  # key -> (handle, label, value)
+        self.robot_data = RobotDataPanel(gui, self.build_config, self._show_log,
+                                         self._accept_identified,
+                                         name=f"fit-{client.client_id}")
+        for key, handle in self._identifiable_handles().items():
+            handle.on_update(lambda _e, key=key: self._unmark_if_changed(key))
 
         self._build_plots(gui)
         self.scene = RobotScene(client.scene, self._target_dropped)
@@ -314,6 +324,54 @@ class TuningSession:
         with self._bulk_update():
             self.step.set_target(x, y, theta)
 
+    # -- robot data --------------------------------------------------------------------
+    def _identifiable_handles(self) -> dict:
+        return {"motor.alpha": self.motor.alpha, "motor.beta": self.motor.beta,
+                "robot.mass": self.robot.mass, "robot.inertia": self.robot.inertia,
+                "plant.camera_latency": self.plant.latency}
+
+    def _show_log(self, log: RobotLog | None) -> None:
+        """Draw a robot log beside the simulation; the step follows the logged move."""
+        self.robot_log = log
+        if log is None:
+            self.refresh()
+            return
+        try:
+            step = self.step.value()
+        except OmnitunerError:
+            step = self.preset_config.step
+        x0, y0, th0 = (float(v) for v in log.pose[0])
+        target = step.target if log.target is None else tuple(float(v) for v in log.target[-1])
+        with self._bulk_update():
+            self.step.show(StepConfig(start=(x0, y0, math.remainder(th0, 2 * math.pi)),
+                                      target=target, duration=float(log.t[-1])))
+
+    def _accept_identified(self, values: dict[str, float], result, source: str) -> None:
+        """Put fitted values into the Motor, Robot and Plant folders, marked identified."""
+        from sim.identify import UNITS
+
+        handles = self._identifiable_handles()
+        with self._bulk_update():
+            for key, value in values.items():
+                handle = handles[key]
+                handle.value = int(value) if key == "plant.camera_latency" else float(value)
+                e = result.fitted[key]
+                label = self._identified.get(key, (None, handle.label))[1]
+                handle.label = f"{label} ✓ identified"
+                handle.hint = (f"identified from {source}: {e.value:.6g} ± {e.std:.2g} "
+                               f"{UNITS[key]}, 95 % [{e.ci95[0]:.6g}, {e.ci95[1]:.6g}]")
+                self._identified[key] = (handle, label, handle.value)
+
+    def _unmark_if_changed(self, key: str) -> None:
+        """A value changed by hand is no longer the identified one."""
+        entry = self._identified.get(key)
+        if entry is None:
+            return
+        handle, label, value = entry
+        if handle.value != value:
+            handle.label, handle.hint = label, None
+            del self._identified[key]
+
     # -- used by the Tune tab ------------------------------------------------------------
     def set_gains(self, loop: str, kp: float | None = None, kd: float | None = None) -> None:
         c = self.controller
@@ -469,9 +527,12 @@ class TuningSession:
             # uPlot rebuilds a chart whose series change: only send series when they do
             for axis, handle in self.axis_plots.items():
                 spec = self.tune.spec_lines(result.config, axis)
+                log = self.robot_log
+                logged = None if log is None else (
+                    log.t, log.pose[:, ("x", "y", "theta").index(axis)])
                 _update_plot(handle, axis_plot(result, axis, ref, spec, ghosts,
                                                env.envelope[axis] if env is not None else None,
-                                               optimal))
+                                               optimal, logged))
             _update_plot(self.voltage_plot, voltage_plot(result))
             _update_plot(self.runout_plot, runout_plot(result.config.robot))
             self.runout_note.content = self._runout_text(result.config)
@@ -493,6 +554,7 @@ class TuningSession:
         self.analysis.close()
         self.frequency.close()
         self.limit.close()
+        self.robot_data.close()
         self.scene.close()
 
 

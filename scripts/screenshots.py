@@ -1,6 +1,6 @@
 """Take the dashboard screenshots in ``static/screenshots/`` from the real server.
 
-    python scripts/screenshots.py
+    python scripts/screenshots.py [--only robot-data]
 """
 
 from __future__ import annotations
@@ -14,9 +14,27 @@ sys.path.insert(0, str(ROOT))
 from tests.support.browser import Server, chromium  # noqa: E402
 
 
+def robot_data_shot(pg, out: Path) -> None:
+    """The Robot data folder after fitting the shipped example log."""
+    pg.get_by_text("Robot data", exact=True).first.click()
+    pg.locator('input[type=file]:not([accept="application/json"])').first.set_input_files(
+        str(ROOT / "static" / "example-log.csv"))
+    pg.locator("#ot-log-ok").wait_for(timeout=60_000)
+    pg.get_by_role("button", name="Fit", exact=True).click()
+    pg.locator("#ot-fit-result").wait_for(timeout=180_000)
+    pg.locator("#ot-fit-result").scroll_into_view_if_needed()
+    pg.wait_for_timeout(1500)
+    pg.screenshot(path=str(out / "robot-data.png"))
+
+
 def main() -> int:
+    import argparse
+
     from playwright.sync_api import sync_playwright
 
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=("robot-data",), default=None)
+    only = ap.parse_args().only
     out = ROOT / "static" / "screenshots"
     out.mkdir(parents=True, exist_ok=True)
     server = Server()
@@ -28,6 +46,11 @@ def main() -> int:
             close = pg.locator(".mantine-Notification-root button")
             if close.count():
                 close.first.click()
+            if only == "robot-data":
+                robot_data_shot(pg, out)
+                b.close()
+                print(f"wrote robot-data.png in {out}")
+                return 0
             pg.wait_for_timeout(5000)  # let the playback finish
             pg.screenshot(path=str(out / "dashboard.png"))
             pg.get_by_role("tab", name="Wheels").click()
@@ -42,10 +65,13 @@ def main() -> int:
             pg.wait_for_selector("#ot-analysis[data-stable]", timeout=60_000)
             pg.wait_for_timeout(1500)
             pg.screenshot(path=str(out / "analysis.png"))
+            pg.reload()
+            pg.wait_for_selector('[data-metric="x.overshoot_pct"]', timeout=60_000)
+            robot_data_shot(pg, out)
             b.close()
     finally:
         server.stop()
-    print(f"wrote dashboard.png, wheels.png, tune.png and analysis.png in {out}")
+    print(f"wrote dashboard.png, wheels.png, tune.png, analysis.png and robot-data.png in {out}")
     return 0
 
 

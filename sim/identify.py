@@ -54,7 +54,7 @@ from .errors import ConfigError, LogError, OmnitunerError
 from .limits import LIMITS
 from .plants import PARAM_KEYS
 from .robotlog import RobotLog
-from .simulate import replay_batch
+from .simulate import replay_batch, simulate
 
 LATENCY = "plant.camera_latency"
 #: Keys ``--fit`` accepts: the plant's constants and the camera latency.
@@ -87,6 +87,8 @@ NOISE_FLOOR = 1e-9  # [m], [rad]: a noise-free log still gets finite weights
 POOR_REL_STD = 0.10
 #: A direction in log-parameter space this uncertain (std, a factor e) is not identified.
 FLAT_LOG_STD = 1.0
+#: A log-std beyond this leaves a value undetermined whatever the directions say [-].
+MAX_LOG_STD = 50.0
 AXES = ("x", "y", "theta")
 
 
@@ -110,7 +112,10 @@ class IdentifyResult:
     fitted: key -> estimate (value None where the log cannot determine it);
     initial: key -> the config's value the fit started from; combinations: the ratios
     reported when α, m and J are asked for together; rms / nrmse: per axis of the
-    simulated camera signal against the log after the fit (``*_initial``: before);
+    fitted signal (the replay's camera) against the log after the fit (``*_initial``:
+    before, i.e. the logged voltages replayed on the starting constants);
+    closed_loop_rms: (before, after) per axis of the closed-loop simulation's camera
+    against a closed-loop log with a fixed set point, what the plots show (else None);
     noise: estimated camera noise (σ_p [m], σ_θ [rad]); start: the fitted start pose
     (the first row less its noise); config: the config with the
     fitted values; predicted / predicted_initial: the simulated camera signal;
@@ -125,6 +130,7 @@ class IdentifyResult:
     nrmse: dict[str, float | None]
     rms_initial: dict[str, float]
     nrmse_initial: dict[str, float | None]
+    closed_loop_rms: tuple[dict[str, float], dict[str, float]] | None
     samples: int
     noise: tuple[float, float]
     start: tuple[float, float, float]
@@ -149,6 +155,9 @@ class IdentifyResult:
                     "nrmse_initial": dict(self.nrmse_initial),
                     "noise": {"position": self.noise[0], "heading": self.noise[1]},
                     "start": list(self.start),
+                    "closed_loop": None if self.closed_loop_rms is None else {
+                        "rms_initial": dict(self.closed_loop_rms[0]),
+                        "rms": dict(self.closed_loop_rms[1])},
                     "model": self.model, "open_loop": self.open_loop,
                     "simulations": self.simulations},
             "combinations": {k: e.to_dict() for k, e in self.combinations.items()},
@@ -467,8 +476,11 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
         est = {}
         for j, n in enumerate(names):
             value = float(np.exp(phi[j]))
-            if weight[j] > 0.2:
+            if weight[j] > 0.2 or not std_phi[j] < MAX_LOG_STD:
                 est[n] = Estimate(None, None, None)  # a value along a flat direction
+                if identifiable or weight[j] <= 0.2:
+                    warnings.append(f"not identifiable: the log does not determine {n}")
+                identifiable = False
             else:
                 est[n] = Estimate(value, value * float(std_phi[j]),
                                   (float(np.exp(phi[j] - tq * std_phi[j])),
@@ -504,17 +516,35 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     for d in (d_final, d_init):
         d[:, 2] = wrap(VECTOR, d[:, 2])
     rms, rms0 = _rms(d_final), _rms(d_init)
+    start = tuple(float(v) for v in (*(prob.p0 + x[-3:-1]), z[0, 2] + x[-1]))
+    closed = None
+    if not log.open_loop and log.target is None:
+        closed = (_closed_loop_rms(base, z, lat0, base.step.start),
+                  _closed_loop_rms(_with_values(base, final, lat), z, lat, start))
     if progress is not None:
         progress(1.0, "done")
     return IdentifyResult(
         fitted=fitted, initial=initial, identifiable=identifiable, warnings=tuple(warnings),
         rms=rms, nrmse=_nrmse(rms, z), rms_initial=rms0, nrmse_initial=_nrmse(rms0, z),
-        samples=log.samples, noise=(float(prob.sigma[0]), float(prob.sigma[1])),
-        start=tuple(float(v) for v in (*(prob.p0 + x[-3:-1]), z[0, 2] + x[-1])),
+        closed_loop_rms=closed,
+        samples=log.samples, noise=(float(prob.sigma[0]), float(prob.sigma[1])), start=start,
         combinations=combos, config=fitted_config, predicted=_ro(camera),
         predicted_initial=_ro(camera0), voltages=_ro(u), open_loop=log.open_loop,
         model="paper" if base.plant.model == "paper" else "exact",
         simulations=prob.simulations)
+
+
+def _closed_loop_rms(config: Config, z: np.ndarray, latency: int,
+                     start: tuple[float, float, float]) -> dict[str, float]:
+    """rms per axis of the closed-loop simulation's camera (noise-free) against the log:
+    what the dashboard's plots show."""
+
+    c = replace(config, plant=replace(config.plant, camera_latency=latency),
+                step=replace(config.step, start=(start[0], start[1],
+                                                 math.remainder(start[2], 2 * math.pi))))
+    d = simulate(c).measured - z
+    d[:, 2] = wrap(VECTOR, d[:, 2])
+    return _rms(d)
 
 
 def _parametrization(base: Config, cont: list[str], structural: bool):

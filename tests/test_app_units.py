@@ -69,9 +69,11 @@ def test_plot_series_hold_no_nan_where_shown():
                      "controller.heading.limit=12"))
     ref = simulate(cfg("plant.model=exact", "step.duration=1.5"))
     for axis in ("x", "y", "theta"):
-        p = axis_plot(r, axis, ref, spec=(0.45, 0.55), ghosts=(Ghost("trial", ref.t, ref.pose),))
+        j = ("x", "y", "theta").index(axis)
+        p = axis_plot(r, axis, ref, spec=(0.45, 0.55), ghosts=(Ghost("trial", ref.t, ref.pose),),
+                      logged=(ref.t, ref.measured[:, j]))
         _finite_shown(p)
-        assert len(p.data) == len(p.series) == 7 + 4  # 4 envelope edges, hidden here
+        assert len(p.data) == len(p.series) == 8 + 4  # 4 envelope edges, hidden here
         assert p.bands == ()
     _finite_shown(voltage_plot(r))
 

@@ -89,6 +89,10 @@ def test_closed_loop_log_is_fitted_back(closed_loop, closed_fit):
     # rms per axis: from far off to the noise level
     for axis in ("x", "y"):
         assert closed_fit.rms[axis] < 0.0015 < 0.01 < closed_fit.rms_initial[axis]
+    # and so does the closed-loop simulation the plots show
+    before, after = closed_fit.closed_loop_rms
+    for axis in ("x", "y"):
+        assert after[axis] < 0.0015 < 0.01 < before[axis]
     assert closed_fit.initial == {"motor.alpha": 1.4543, "motor.beta": 9.094,
                                   "plant.camera_latency": 0}
 

@@ -98,8 +98,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
         arrow = "->" if r[1] and r is not rows[0] else "  "
         print(f"{r[0]:{width}}  {r[1]:>7} {arrow} {r[2]:>14} {r[3]:>9}  {r[4]}".rstrip())
     rms = "   ".join(f"{a} {result.rms_initial[a] * s:.3g} -> {result.rms[a] * s:.3g} {u}"
-                     for a, (s, u) in _SCALE.items())
-    print(f"rms  {rms}")
+                     for a, (s, u) in _SCALE.items())  # the fitted signal: the replay
+    print(f"rms, voltages replayed:       {rms}")
+    if result.closed_loop_rms is not None:
+        before, after = result.closed_loop_rms
+        closed = "   ".join(f"{a} {before[a] * s:.3g} -> {after[a] * s:.3g} {u}"
+                            for a, (s, u) in _SCALE.items())
+        print(f"rms, closed-loop simulation:  {closed}")
     print(f"camera noise (from the residuals): {result.noise[0] * 1000:.3g} mm, "
           f"{result.noise[1]:.3g} rad")
     for w in result.warnings:

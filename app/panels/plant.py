@@ -29,7 +29,7 @@ class PlantPanel:
                                         initial_value=0.0)
             self.noise_h = gui.add_slider("Camera heading noise [°]", min=0.0, max=5.0,
                                           step=0.05, initial_value=0.0)
-            self.latency = gui.add_slider("Camera latency [frames]", min=0, max=5, step=1,
+            self.latency = gui.add_slider("Camera latency [frames]", min=0, max=10, step=1,
                                           initial_value=0)
             self.ripple = gui.add_checkbox("Roller ripple", False,
                                            hint="each wheel rolls on its hub height, which "

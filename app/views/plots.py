@@ -34,6 +34,7 @@ BAND_FILL = {"x": ("rgba(31, 119, 180, 0.12)", "rgba(31, 119, 180, 0.28)"),
 BAND_EDGE = {"x": "rgba(31, 119, 180, 0.35)", "y": "rgba(44, 160, 44, 0.35)",
              "theta": "rgba(214, 39, 40, 0.35)"}
 OPTIMAL = "rgba(148, 60, 200, 0.85)"
+LOGGED = "#000000"
 ROLLER_RANGE = range(6, 41)
 SECONDS = {"x": uplot.Scale(time=False)}
 
@@ -52,10 +53,19 @@ def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
     return np.interp(t, ref.t, column)
 
 
+def logged_trace(t: np.ndarray, log_t: np.ndarray, values: np.ndarray,
+                 heading: bool = False) -> np.ndarray:
+    """A logged axis on the simulation's time grid (held at its ends; headings unwrapped
+    so the trace does not jump at ±π)."""
+    v = np.unwrap(values) if heading else np.asarray(values, dtype=float)
+    return np.interp(t, log_t, v)
+
+
 def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
               spec: tuple[float, float] | None = None,
               ghosts: tuple[Ghost, ...] = (),
-              envelope: AxisEnvelope | None = None, optimal=None) -> PlotData:
+              envelope: AxisEnvelope | None = None, optimal=None,
+              logged: tuple[np.ndarray, np.ndarray] | None = None) -> PlotData:
     """Response of one axis with its set point, the reference ghost and spec lines.
 
     ``spec`` = (lower, upper) horizontal lines (the 90 % rise level and the overshoot
@@ -64,7 +74,9 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
     over an uncertainty box (:func:`sim.robust.robust`), drawn as two bands, min-max
     and 10-90 %, around the trace (series "band max/min/p90/p10", last). ``optimal``:
     the time-optimal move (:class:`sim.limit.LimitResult`, anything with ``t`` and
-    ``pose``), a dashed ghost held at its final pose after ``t_min``.
+    ``pose``), a dashed ghost held at its final pose after ``t_min``. ``logged``: (t, values)
+    of this axis from a robot log (the camera's poses), drawn as points beside the
+    simulation (series "robot log (camera)", hidden without a log).
     """
     j = ("x", "y", "theta").index(axis)
     t = result.t
@@ -89,6 +101,12 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
         data.append(np.interp(t, optimal.t, optimal.pose[:, j]))
         series.append(uplot.Series(label="time-optimal", stroke=OPTIMAL, width=2,
                                    dash=(8, 4)))
+    log_y = y if logged is None else logged_trace(t, logged[0], logged[1], axis == "theta")
+    series.append(uplot.Series(label="robot log (camera)", stroke=LOGGED, width=0,
+                               show=logged is not None,
+                               points=uplot.Series_Points(show=True, size=4, fill=LOGGED,
+                                                          stroke=LOGGED)))
+    data.append(log_y)
     for i, g in enumerate(ghosts):
         col = np.where(np.isfinite(g.pose[:, j]), g.pose[:, j], 0.0)
         data.append(np.interp(t, g.t, col))

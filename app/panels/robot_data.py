@@ -1,0 +1,294 @@
+"""The Robot data folder: upload a log of the real robot, fit the plant to it, accept.
+
+Upload a CSV or a zipped rosbag2 folder (size-limited); for a bag, choose the pose
+topic and optionally a voltage topic. The session draws the logged trace on the
+response plots. **Fit** runs :func:`sim.identify.identify` in a child process
+(:class:`app.jobs.ProgressJob`) with a progress bar, so the page stays responsive;
+the result shows values ± std with 95 % intervals and the rms before → after, and
+**Accept** hands the determined values to the session, which puts them into the
+Motor, Robot and Plant folders marked as identified.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import html
+import math
+import shutil
+import tempfile
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import viser
+
+from sim.config import Config
+from sim.errors import OmnitunerError
+from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult, identify
+from sim.robotlog import POSE_TYPES, VOLTAGE_TYPE, RobotLog, bag_topics, read_log
+
+from ..jobs import ProgressJob
+
+#: Largest log upload accepted [bytes] (a CSV or a zipped bag).
+MAX_UPLOAD_BYTES = 20 * 1024 * 1024
+NO_VOLTAGES = "(none: closed loop)"
+LABELS = {"motor.alpha": "α", "motor.beta": "β", "robot.mass": "mass m",
+          "robot.inertia": "inertia J", "plant.camera_latency": "camera latency"}
+_AXIS = {"x": (1000.0, "mm"), "y": (1000.0, "mm"), "theta": (1.0, "rad")}
+
+
+def _fit_job(log: RobotLog, config: Config, keys: tuple[str, ...], progress=None):
+    """What the child process runs (a top-level function: it is pickled by name)."""
+    return identify(log, config, keys, progress=progress)
+
+
+class RobotDataPanel:
+    """Widgets of the Robot data folder; the session supplies what they act on.
+
+    ``build_config()`` gives the settings to fit against; ``show_log(log or None)``
+    draws (or removes) the logged trace; ``accept(values, result, source)`` applies
+    the determined values.
+    """
+
+    def __init__(self, gui, build_config: Callable[[], Config],
+                 show_log: Callable[[RobotLog | None], None],
+                 accept: Callable[[dict[str, float], IdentifyResult, str], None],
+                 name: str = "fit") -> None:
+        self._config, self._show_log, self._accept = build_config, show_log, accept
+        self._lock = threading.Lock()
+        self._dir = Path(tempfile.mkdtemp(prefix="omnituner-log-"))
+        self._path: Path | None = None
+        self._source = ""
+        self.log: RobotLog | None = None
+        self.result: IdentifyResult | None = None
+        self._reading = False
+        with gui.add_folder("Robot data", expand_by_default=False):
+            self.upload = gui.add_upload_button(
+                "Upload log (.csv or zipped rosbag2)", icon=viser.Icon.UPLOAD,
+                hint=f"CSV: t, x, y, theta [, u1..uN] [, target_x, target_y, target_theta]; "
+                f"or a zip of a rosbag2 folder (at most {MAX_UPLOAD_BYTES // 2**20} MB)")
+            self.topic = gui.add_dropdown("Pose topic", ("-",), visible=False)
+            self.voltage_topic = gui.add_dropdown("Voltage topic", (NO_VOLTAGES,),
+                                                  visible=False)
+            self.log_note = gui.add_html("")
+            self.fit_keys = {k: gui.add_checkbox(f"Fit {LABELS[k]}", k in DEFAULT_FIT,
+                                                 hint=k) for k in FIT_KEYS}
+            self.fit = gui.add_button("Fit", icon=viser.Icon.PLAYER_PLAY, disabled=True,
+                                      hint="nonlinear least squares of the simulated camera "
+                                      "against the log, in a separate process")
+            self.progress = gui.add_progress_bar(0.0, visible=False, animated=True)
+            self.report = gui.add_html("")
+            self.accept_button = gui.add_button("Accept", icon=viser.Icon.CHECK, disabled=True,
+                                                hint="put the fitted values into the Motor, "
+                                                "Robot and Plant folders")
+            self.clear = gui.add_button("Remove log", disabled=True)
+        self.upload.on_upload(lambda _e: self._uploaded())
+        self.topic.on_update(lambda _e: self._read())
+        self.voltage_topic.on_update(lambda _e: self._read())
+        self.fit.on_click(lambda _e: self._start_fit())
+        self.accept_button.on_click(lambda _e: self._accept_result())
+        self.clear.on_click(lambda _e: self._remove())
+        self.job = ProgressJob(self._progress, self._done, self._failed, name=name)
+
+    # -- messages ----------------------------------------------------------------------
+    def _say(self, text: str, error: bool = False) -> None:
+        style = "color:#a4161a" if error else "color:#1e6b34"
+        kind = "ot-log-error" if error else "ot-log-ok"
+        self.log_note.content = (f'<div id="{kind}" style="{style};font-size:0.85em">'
+                                 f"{html.escape(text)}</div>")
+
+    # -- loading -------------------------------------------------------------------------
+    def _uploaded(self) -> None:
+        f = self.upload.value
+        size = len(f.content)
+        name = Path(f.name).name or "log"
+        if size > MAX_UPLOAD_BYTES:
+            self._say(f"{name}: {size / 2**20:.1f} MB is over the {MAX_UPLOAD_BYTES // 2**20} MB "
+                      "limit for a log", error=True)
+            return
+        is_zip = f.content[:4] == b"PK\x03\x04" or name.lower().endswith(".zip")
+        if not is_zip and not name.lower().endswith(".csv"):
+            name += ".csv"  # read as CSV, whatever it was called
+        path = self._dir / ("upload.zip" if is_zip else "upload.csv")
+        path.write_bytes(f.content)
+        self._path, self._source = path, name
+        if is_zip:
+            try:
+                topics = bag_topics(path)
+            except OmnitunerError as exc:
+                self._fail_load(str(exc).replace(str(path), name))
+                return
+            poses = tuple(t.name for t in topics if t.msgtype in POSE_TYPES)
+            volts = tuple(t.name for t in topics if t.msgtype == VOLTAGE_TYPE)
+            if not poses:
+                listing = ", ".join(f"{t.name} ({t.msgtype})" for t in topics) or "none"
+                self._fail_load(f"{name}: no pose topic (PoseStamped, Pose2D or Odometry) in "
+                                f"the bag; topics: {listing}")
+                return
+            with self._quiet():
+                self.topic.options = poses
+                self.topic.value = poses[0]
+                self.voltage_topic.options = (NO_VOLTAGES, *volts)
+                self.voltage_topic.value = NO_VOLTAGES
+            self.topic.visible = self.voltage_topic.visible = True
+        else:
+            self.topic.visible = self.voltage_topic.visible = False
+        self._read()
+
+    @contextlib.contextmanager
+    def _quiet(self) -> Iterator[None]:
+        """Set the topic dropdowns without a read per change."""
+        with self._lock:
+            self._reading = True
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._reading = False
+
+    def _read(self) -> None:
+        with self._lock:
+            if self._reading or self._path is None:
+                return
+        path = self._path
+        bag = path.suffix == ".zip"
+        topic = str(self.topic.value) if bag else None
+        volts = str(self.voltage_topic.value) if bag else None
+        try:
+            rate = self._config().controller.rate_hz
+            log = read_log(path, rate, topic, None if volts in (None, NO_VOLTAGES) else volts)
+        except OmnitunerError as exc:
+            self._fail_load(str(exc).replace(str(path), self._source))
+            return
+        log = RobotLog(t=log.t, pose=log.pose, voltages=log.voltages, target=log.target,
+                       source=self._source, messages=log.messages,
+                       note=log.note)
+        self.log, self.result = log, None
+        kind = "voltages logged: replayed open loop" if log.open_loop else \
+            "no voltages: recomputed from the controller's gains"
+        extra = f"; {log.note}" if log.note else ""
+        self._say(f"{self._source}: {log.samples} samples, {log.t[-1]:.2f} s; {kind}{extra}.")
+        self.report.content = ""
+        self.fit.disabled = False
+        self.accept_button.disabled = True
+        self.clear.disabled = False
+        self._show_log(log)
+
+    def _fail_load(self, message: str) -> None:
+        self.log, self.result = None, None
+        self.fit.disabled = True
+        self.accept_button.disabled = True
+        self._say(message, error=True)
+        self._show_log(None)
+
+    def _remove(self) -> None:
+        self.job.cancel()
+        self.log, self.result, self._path = None, None, None
+        self.topic.visible = self.voltage_topic.visible = False
+        self.progress.visible = False
+        self.fit.disabled = self.accept_button.disabled = self.clear.disabled = True
+        self.log_note.content = self.report.content = ""
+        self._show_log(None)
+
+    # -- fitting -------------------------------------------------------------------------
+    def keys(self) -> tuple[str, ...]:
+        return tuple(k for k, box in self.fit_keys.items() if box.value)
+
+    def _start_fit(self) -> None:
+        log = self.log
+        if log is None:
+            return
+        keys = self.keys()
+        if not keys:
+            self.report.content = _error_html("tick at least one value to fit")
+            return
+        try:
+            config = self._config()
+        except OmnitunerError as exc:
+            self.report.content = _error_html(str(exc))
+            return
+        self.result = None
+        self.accept_button.disabled = True
+        self.progress.value = 2.0
+        self.progress.visible = True
+        self.report.content = '<div id="ot-fit-running">Fitting… (in a separate process)</div>'
+        self.job.start(_fit_job, log, config, keys)
+
+    def _progress(self, fraction: float, text: str) -> None:
+        self.progress.value = max(2.0, min(100.0, 100.0 * fraction))
+
+    def _done(self, result: IdentifyResult) -> None:
+        self.result = result
+        self.progress.visible = False
+        self.report.content = result_html(result)
+        self.accept_button.disabled = not result.fitted_values()
+
+    def _failed(self, message: str) -> None:
+        self.progress.visible = False
+        self.report.content = _error_html(message)
+
+    def _accept_result(self) -> None:
+        result = self.result
+        if result is None:
+            return
+        self._accept(result.fitted_values(), result, self._source)
+        self.accept_button.disabled = True
+
+    def close(self) -> None:
+        self.job.close()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def _error_html(message: str) -> str:
+    return (f'<div id="ot-fit-error" style="color:#a4161a;font-size:0.85em">'
+            f"{html.escape(message)}</div>")
+
+
+def _fmt(v: float, std: float) -> tuple[str, str]:
+    d = 0 if std <= 0 or not math.isfinite(std) else max(0, 1 - math.floor(math.log10(std)))
+    return f"{v:.{d}f}", f"{std:.{d}f}"
+
+
+def result_html(result: IdentifyResult) -> str:
+    """The fit as a small table: value ± std [95 %], before → after rms, warnings."""
+    rows = []
+    for key, e in result.fitted.items():
+        unit = UNITS.get(key, "")
+        before = f"{result.initial[key]:.4g}"
+        if e.value is None:
+            cell = "not determined"
+            attrs = f'data-fit="{key}" data-value=""'
+        else:
+            value, std = _fmt(e.value, e.std)
+            lo, hi = _fmt(e.ci95[0], e.std)[0], _fmt(e.ci95[1], e.std)[0]
+            cell = f"<b>{value}</b> ± {std} <span style='color:#666'>[{lo}, {hi}]</span>"
+            attrs = f'data-fit="{key}" data-value="{e.value!r}"'
+        rows.append(f"<tr><td>{html.escape(LABELS[key])} [{html.escape(unit)}]</td>"
+                    f"<td>{before} →</td><td {attrs}>{cell}</td></tr>")
+    for name, e in result.combinations.items():
+        value, std = _fmt(e.value, e.std)
+        rows.append(f"<tr><td>{html.escape(name)}</td><td></td>"
+                    f"<td><b>{value}</b> ± {std}</td></tr>")
+    rms = " · ".join(
+        f"{a if a != 'theta' else 'θ'} {result.rms_initial[a] * s:.3g} → "
+        f"<b data-rms='{a}'>{result.rms[a] * s:.3g}</b> {u}" for a, (s, u) in _AXIS.items())
+    if result.closed_loop_rms is not None:
+        before, after = result.closed_loop_rms
+        closed = " · ".join(
+            f"{a if a != 'theta' else 'θ'} {before[a] * s:.3g} → {after[a] * s:.3g} {u}"
+            for a, (s, u) in _AXIS.items())
+        rms = f"replay rms {rms}</div><div>closed-loop simulation rms {closed}"
+    else:
+        rms = f"rms {rms}"
+    state = ("" if result.identifiable else
+             "<div style='color:#a4161a'><b>Not identifiable</b>: nothing marked "
+             "“not determined” is accepted.</div>")
+    warns = "".join(f"<li>{html.escape(w)}</li>" for w in result.warnings)
+    return (f'<div id="ot-fit-result" style="font-size:0.85em">'
+            f"<table style='border-collapse:collapse'>{''.join(rows)}</table>"
+            f"<div>{rms}</div>"
+            f"<div style='color:#666'>camera noise from the residuals: "
+            f"{result.noise[0] * 1000:.2g} mm, {result.noise[1]:.2g} rad; {result.samples} "
+            f"samples, {result.simulations} batch simulations; ± is one std, [ ] the 95 % "
+            "interval</div>"
+            f"{state}{'<ul>' + warns + '</ul>' if warns else ''}</div>")

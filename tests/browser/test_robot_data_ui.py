@@ -1,0 +1,95 @@
+"""The Robot data folder in the page: upload a log, see it, fit it, accept the fit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from .conftest import shot
+from .ui import metric, row, set_value, wait_metric_change
+
+pytestmark = pytest.mark.browser
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "static" / "example-log.csv"
+LOG_INPUT = 'input[type=file]:not([accept="application/json"])'
+
+
+def open_robot_data(page) -> None:
+    page.get_by_text("Robot data", exact=True).first.click()
+    page.get_by_role("button", name="Fit", exact=True).wait_for()
+
+
+def legend_shown(page, label: str) -> None:
+    item = page.locator(".u-legend .u-series", has_text=label).first
+    page.wait_for_function("(el) => !el.classList.contains('u-off')",
+                           arg=item.element_handle(), timeout=15_000)
+
+
+def test_upload_see_fit_accept(page):
+    open_robot_data(page)
+    page.locator(LOG_INPUT).first.set_input_files(str(EXAMPLE))
+    note = page.locator("#ot-log-ok")
+    note.wait_for(timeout=15_000)
+    assert "example-log.csv: 151 samples, 3.00 s" in note.inner_text()
+    legend_shown(page, "robot log")  # the logged trace is drawn beside the simulation
+    page.get_by_role("button", name="Fit", exact=True).click()
+    # the page keeps simulating while the fit runs in its own process
+    old = metric(page, "x.overshoot_pct")
+    set_value(page, "Position Kp [V/m]", 61)
+    wait_metric_change(page, "x.overshoot_pct", old)
+    set_value(page, "Position Kp [V/m]", 60)
+    result = page.locator("#ot-fit-result")
+    result.wait_for(timeout=120_000)
+    alpha = float(page.locator('[data-fit="motor.alpha"]').get_attribute("data-value"))
+    beta = float(page.locator('[data-fit="motor.beta"]').get_attribute("data-value"))
+    assert alpha == pytest.approx(1.2, rel=0.03) and beta == pytest.approx(11.5, rel=0.03)
+    assert "rms" in result.inner_text() and "→" in result.inner_text()
+    page.locator("#ot-fit-result").scroll_into_view_if_needed()
+    shot(page, "robot-data-fit")
+    page.get_by_role("button", name="Accept", exact=True).click()
+    page.get_by_text("Motor", exact=True).first.click()
+    label = page.locator("label", has_text="identified").first
+    label.wait_for(timeout=15_000)
+    assert label.inner_text().startswith("α [N/V]")
+    box = row(page, "α [N/V]").locator("input:not([type=hidden])").first
+    page.wait_for_function(f"(el) => Math.abs(parseFloat(el.value) - {alpha}) < 1e-4",
+                           arg=box.element_handle(), timeout=15_000)
+    shot(page, "robot-data-accepted")
+
+
+def test_a_bad_log_is_named_in_the_page(page, tmp_path):
+    open_robot_data(page)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x,y\n0,0,0\n")
+    page.locator(LOG_INPUT).first.set_input_files(str(bad))
+    err = page.locator("#ot-log-error")
+    err.wait_for(timeout=15_000)
+    assert "bad.csv: missing column 'theta'" in err.inner_text()
+    assert page.get_by_role("button", name="Fit", exact=True).is_disabled()
+
+
+def test_a_zipped_bag_offers_its_topics(page, tmp_path):
+    import zipfile
+
+    from sim import simulate
+    from tests.bags import write_bag
+    from tests.helpers import cfg
+
+    r = simulate(cfg("plant.model=exact", "step.duration=1"))
+    ns = [1_000_000_000 + 20_000_000 * k for k in range(len(r.t))]
+    bag = write_bag(tmp_path / "run", "mcap", ns, r.measured, r.u, pose_topic="/vision/me")
+    archive = tmp_path / "run.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for f in bag.iterdir():
+            zf.write(f, f"run/{f.name}")
+    open_robot_data(page)
+    page.locator(LOG_INPUT).first.set_input_files(str(archive))
+    note = page.locator("#ot-log-ok")
+    note.wait_for(timeout=15_000)
+    assert f"{len(r.t)} messages on /vision/me resampled" in note.inner_text()
+    assert "no voltages" in note.inner_text()
+    # choose the voltage topic: the log becomes an open-loop one
+    row(page, "Voltage topic").locator("input").first.click()
+    page.get_by_role("option", name="/robot/wheel_voltages", exact=True).click()
+    page.locator("#ot-log-ok", has_text="replayed open loop").wait_for(timeout=15_000)
