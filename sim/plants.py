@@ -72,15 +72,22 @@ def input_matrix(config: Config) -> np.ndarray:
     return config.motor.alpha * minv @ p_hat(r.wheel_angles_deg, r.L).T
 
 
-def rk4_steps(config: Config) -> int:
-    """RK4 steps per control period: enough that h times every rate stays small."""
-    A = damping_matrix(config, "exact" if config.plant.model == "pymunk" else None)
+def rk4_steps(config: Config, A: np.ndarray | None = None,
+              top_speed: float | None = None) -> int:
+    """RK4 steps per control period: enough that h times every rate stays small.
+
+    ``A`` (3x3) and ``top_speed`` [m/s] replace the config's own (one member of a batch
+    with its own constants).
+    """
+    if A is None:
+        A = damping_matrix(config, "exact" if config.plant.model == "pymunk" else None)
+    top = config.motor.top_speed if top_speed is None else top_speed
     fastest = float(np.max(np.abs(np.linalg.eigvals(A))))
-    spin = config.motor.top_speed / config.robot.L  # [rad/s] top rotation rate
+    spin = top / config.robot.L  # [rad/s] top rotation rate
     steps = math.ceil(config.controller.period * max(fastest, spin) / RK4_STEP_BOUND)
     if config.plant.roller_ripple:  # rollers pass at n v / R [rad/s] of ripple phase
         r = config.robot
-        rate = r.rollers * config.motor.top_speed / (r.wheel_radius_mm / 1000.0)
+        rate = r.rollers * top / (r.wheel_radius_mm / 1000.0)
         steps = max(steps, math.ceil(config.controller.period * rate / RIPPLE_STEP_BOUND))
     return max(1, steps)
 
@@ -211,7 +218,10 @@ class ModelPlant:
             self.A, self.G, self.alpha, self.beta, self.minv = _batch_matrices(
                 config, self.model, params)
             size = len(np.atleast_1d(next(iter(params.values()))))
-            self.steps = max(rk4_steps(member_config(config, params, i)) for i in range(size))
+            A = np.stack([np.stack([np.broadcast_to(a, (size,)) for a in row])
+                          for row in self.A])  # (3, 3, B)
+            top = np.broadcast_to(self.alpha * config.motor.u_max / self.beta, (size,))
+            self.steps = max(rk4_steps(config, A[:, :, i], float(top[i])) for i in range(size))
         else:
             self.A = [[float(v) for v in row] for row in damping_matrix(config, self.model)]
             self.G = [[float(v) for v in row] for row in input_matrix(config)]
