@@ -150,6 +150,8 @@ class RobotDataPanel:
         with self._lock:
             if self._reading or self._path is None:
                 return
+        self.job.cancel()  # a fit of the previous log must not land on this one
+        self.progress.visible = False
         path = self._path
         bag = path.suffix == ".zip"
         topic = str(self.topic.value) if bag else None
