@@ -111,6 +111,14 @@ class TuningSession:
         self.motor.wheel_radius_mm = lambda: float(self.robot.radius.value)
         self.motor.apply.on_click(lambda _e: self._use_catalogue())
         self.plant = PlantPanel(gui, self.changed)
+        # after the folders it fills, before Path: the Path upload stays the page's last
+        self.robot_log: RobotLog | None = None
+        self._identified: dict[str, tuple] = {}  # key -> (handle, label, value)
+        self.robot_data = RobotDataPanel(gui, self.build_config, self._show_log,
+                                         self._accept_identified,
+                                         name=f"fit-{client.client_id}")
+        for key, handle in self._identifiable_handles().items():
+            handle.on_update(lambda _e, key=key: self._unmark_if_changed(key))
         self.path = PathPanel(gui, self.changed)
         self.step = StepPanel(gui, self.changed)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
@@ -120,13 +128,6 @@ class TuningSession:
         self.envelopes = EnvelopeRunner(self.build_config, self.uncertainty.value,
                                         self._deliver_envelope, self._envelope_failed,
                                         self.offload, name=f"envelope-{client.client_id}")
-        self.robot_log: RobotLog | None = None
-        self._identified: dict[str, tuple] = {}  # key -> (handle, label, value)
-        self.robot_data = RobotDataPanel(gui, self.build_config, self._show_log,
-                                         self._accept_identified,
-                                         name=f"fit-{client.client_id}")
-        for key, handle in self._identifiable_handles().items():
-            handle.on_update(lambda _e, key=key: self._unmark_if_changed(key))
 
         self._build_plots(gui)
         self.scene = RobotScene(client.scene, self._target_dropped)

@@ -17,7 +17,9 @@ from tests.support.browser import Server, chromium  # noqa: E402
 def robot_data_shot(pg, out: Path) -> None:
     """The Robot data folder after fitting the shipped example log."""
     pg.get_by_text("Robot data", exact=True).first.click()
-    pg.locator('input[type=file]:not([accept="application/json"])').first.set_input_files(
+    from app.panels.robot_data import ACCEPT
+
+    pg.locator(f'input[type=file][accept="{ACCEPT}"]').first.set_input_files(
         str(ROOT / "static" / "example-log.csv"))
     pg.locator("#ot-log-ok").wait_for(timeout=60_000)
     pg.get_by_role("button", name="Fit", exact=True).click()

@@ -32,6 +32,8 @@ from ..jobs import ProgressJob
 #: Largest log upload accepted [bytes] (a CSV or a zipped bag).
 MAX_UPLOAD_BYTES = 20 * 1024 * 1024
 NO_VOLTAGES = "(none: closed loop)"
+#: What the upload's file chooser offers (the page's input ``accept`` attribute).
+ACCEPT = ".csv,.zip,text/csv,application/zip"
 LABELS = {"motor.alpha": "α", "motor.beta": "β", "robot.mass": "mass m",
           "robot.inertia": "inertia J", "plant.camera_latency": "camera latency"}
 _AXIS = {"x": (1000.0, "mm"), "y": (1000.0, "mm"), "theta": (1.0, "rad")}
@@ -65,6 +67,7 @@ class RobotDataPanel:
         with gui.add_folder("Robot data", expand_by_default=False):
             self.upload = gui.add_upload_button(
                 "Upload log (.csv or zipped rosbag2)", icon=viser.Icon.UPLOAD,
+                mime_type=ACCEPT,
                 hint=f"CSV: t, x, y, theta [, u1..uN] [, target_x, target_y, target_theta]; "
                 f"or a zip of a rosbag2 folder (at most {MAX_UPLOAD_BYTES // 2**20} MB)")
             self.topic = gui.add_dropdown("Pose topic", ("-",), visible=False)

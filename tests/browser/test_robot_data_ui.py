@@ -12,7 +12,7 @@ from .ui import metric, row, set_value, wait_metric_change
 pytestmark = pytest.mark.browser
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "static" / "example-log.csv"
-LOG_INPUT = 'input[type=file]:not([accept="application/json"])'
+LOG_INPUT = 'input[type=file][accept=".csv,.zip,text/csv,application/zip"]'
 
 
 def open_robot_data(page) -> None:
