@@ -425,6 +425,9 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     if log.open_loop and np.any(np.abs(u) > base.motor.u_max + 1e-9):
         warnings.append(f"the log holds voltages beyond motor.u_max = {base.motor.u_max:g} V; "
                         "they are replayed as logged")
+    if base.plant.traction or base.plant.walls:
+        warnings.append("the fit's model has no wheel slip and no walls (plant.traction and "
+                        "plant.walls are not modelled): a log with slip or contact fits worse")
     structural = all(k in cont for k in SCALE_KEYS)
     names, phi0, to_params, (lo, hi) = _parametrization(base, cont, structural)
     p_lim, t_lim = START_BOUND
