@@ -194,3 +194,9 @@ def test_a_log_of_a_robot_at_rest_identifies_nothing():
     res = identify(make_log(r.t, r.measured, r.u), cfg(), "motor.alpha,motor.beta")
     assert res.identifiable is False
     assert any("hardly constrains" in w and "motor.alpha" in w for w in res.warnings)
+
+
+def test_a_preset_with_slip_is_warned_about():
+    r = simulate(cfg("plant.model=exact", "step.duration=1", *NOISE))
+    res = identify(make_log(r.t, r.measured), cfg("plant.traction=on"), "motor.alpha")
+    assert any("plant.traction" in w for w in res.warnings)
