@@ -89,6 +89,10 @@ def test_closed_loop_log_is_fitted_back(closed_loop, closed_fit):
     # rms per axis: from far off to the noise level
     for axis in ("x", "y"):
         assert closed_fit.rms[axis] < 0.0015 < 0.01 < closed_fit.rms_initial[axis]
+    # and so does the closed-loop simulation the plots show
+    before, after = closed_fit.closed_loop_rms
+    for axis in ("x", "y"):
+        assert after[axis] < 0.0015 < 0.01 < before[axis]
     assert closed_fit.initial == {"motor.alpha": 1.4543, "motor.beta": 9.094,
                                   "plant.camera_latency": 0}
 
@@ -190,3 +194,9 @@ def test_a_log_of_a_robot_at_rest_identifies_nothing():
     res = identify(make_log(r.t, r.measured, r.u), cfg(), "motor.alpha,motor.beta")
     assert res.identifiable is False
     assert any("hardly constrains" in w and "motor.alpha" in w for w in res.warnings)
+
+
+def test_a_preset_with_slip_is_warned_about():
+    r = simulate(cfg("plant.model=exact", "step.duration=1", *NOISE))
+    res = identify(make_log(r.t, r.measured), cfg("plant.traction=on"), "motor.alpha")
+    assert any("plant.traction" in w for w in res.warnings)
