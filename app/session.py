@@ -191,7 +191,8 @@ class TuningSession:
         with self.panel.add_tab("Map", viser.Icon.GRID_DOTS):
             self.perfmap = PerfMapPanel(gui, self.build_config, self.tune.specs,
                                         self.uncertainty.value, self.set_gains,
-                                        self.client.atomic, self.offload, name=f"map-{cid}")
+                                        self.client.atomic, self.offload, name=f"map-{cid}",
+                                        span=self._gain_span)
         with self.panel.add_tab("Analysis", viser.Icon.CHART_DOTS):
             self.analysis = AnalysisPanel(gui, self.build_config, self.client.atomic,
                                           self.offload, name=f"analysis-{cid}")
@@ -259,6 +260,12 @@ class TuningSession:
             return
         self.worker.submit((seq, config, self.path.value()))
         self.envelopes.schedule()
+
+    def _gain_span(self, loop: str) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(Kp, Kd) ranges of ``loop``'s sliders."""
+        c = self.controller
+        kp, kd = (c.kp, c.kd) if loop == "position" else (c.kp_h, c.kd_h)
+        return (float(kp.min), float(kp.max)), (float(kd.min), float(kd.max))
 
     def _config_now(self) -> Config:
         """The settings on the page, or the last good ones while they are invalid."""

@@ -21,7 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields, is_dataclass, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -570,10 +570,3 @@ def robust(config: Config, sampled: Sampled, keep_pose: bool = True) -> RobustRe
                         worst=worst_of(samples), nominal_pose=_frozen(pose[S]),
                         nominal=res.axis_metrics(S), model=res.model,
                         corners=sampled.corners)
-
-
-def plain(obj: Any) -> Any:
-    """A dataclass as JSON-ready values (for the dashboard's process boundary)."""
-    if is_dataclass(obj):
-        return {f.name: plain(getattr(obj, f.name)) for f in fields(obj)}
-    return obj

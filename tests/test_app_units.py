@@ -147,3 +147,21 @@ def test_the_envelope_is_two_bands_around_the_trace():
     assert f'data-metric="x.worst_overshoot_pct" data-value="{env.worst["x"].overshoot_pct!r}"' \
         in html
     assert "worst case" not in metrics_table(r)
+
+
+def test_the_performance_map_view_offers_the_cells_that_meet_the_specs():
+    from app.views.perfmap import best_cells, perfmap_image
+    from sim.perfmap import performance_map
+    from sim.tuning import Specs
+
+    pm = performance_map(cfg("plant.model=exact"), "position", n=8, specs=Specs(0.5, 10.0),
+                         kp_range=(0.0, 300.0), kd_range=(0.0, 30.0))
+    img = perfmap_image(pm, width=400, height=300)
+    assert img.shape == (300, 400, 3) and img.dtype == np.uint8
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 20  # contours, shading, text
+    cells = best_cells(pm, count=50)
+    meeting = [c for c in cells if pm.meets[c]]
+    assert len(meeting) == int(pm.meets.sum()) > 0
+    assert cells[:len(meeting)] == meeting  # the cells that meet come first, fastest first
+    rises = [pm.rise_time[c] for c in meeting]
+    assert rises == sorted(rises)

@@ -21,6 +21,7 @@ import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
+from sim.limits import gain_limits
 from sim.perfmap import DEFAULT_N
 from sim.robust import Box, sample_box
 from sim.tuning import LOOPS, Specs
@@ -40,8 +41,11 @@ class PerfMapPanel:
                  box: Callable[[Config], tuple[Box, int, int] | None],
                  set_gains: Callable[[str, float | None, float | None], None],
                  atomic: Callable[[], AbstractContextManager],
-                 offload: Offloader | None = None, name: str = "perfmap") -> None:
+                 offload: Offloader | None = None, name: str = "perfmap",
+                 span: Callable[[str], tuple[tuple[float, float], tuple[float, float]]]
+                 | None = None) -> None:
         self._build_config, self._specs, self._box = build_config, specs, box
+        self._span = span  # loop -> (Kp range, Kd range) the sliders can be set to
         self._set_gains, self._atomic, self._offload = set_gains, atomic, offload
         self.closed = False
         self.view: MapView | None = None
@@ -74,15 +78,24 @@ class PerfMapPanel:
             self.status.content = _status(str(exc), False)
             return
         n = int(self.n.value)
+        loop = str(self.loop.value)
+        kp_range, kd_range = self._ranges(loop)
         kind = "nominal" if sampled is None else f"worst of {len(sampled)} samples"
         self.status.content = _status(f"Computing {n} × {n} cells ({kind})…")
-        self.worker.submit((config, str(self.loop.value), n, specs, sampled))
+        self.worker.submit((config, loop, n, specs, sampled, kp_range, kd_range))
+
+    def _ranges(self, loop: str):
+        """The sliders' spans within the gain limits (so every cell can be set)."""
+        kp_lim, kd_lim = gain_limits(loop)
+        if self._span is None:
+            return None, None
+        (a, b), (c, d) = self._span(loop)
+        return ((max(a, kp_lim.lo), min(b, kp_lim.hi)), (max(c, kd_lim.lo), min(d, kd_lim.hi)))
 
     def _compute(self, request) -> MapView:
-        config, loop, n, specs, sampled = request
         if self._offload is not None:
-            return self._offload.run(map_view, config, loop, n, specs, sampled)
-        return map_view(config, loop, n, specs, sampled)
+            return self._offload.run(map_view, *request)
+        return map_view(*request)
 
     def _show(self, request, view: MapView) -> None:
         if self.closed:

@@ -107,9 +107,10 @@ def perfmap_image(pm: PerfMap, width: int = 660, height: int = 520) -> np.ndarra
 
 
 def map_view(config: Config, loop: str, n: int, specs: Specs,
-             sampled: Sampled | None = None) -> MapView:
+             sampled: Sampled | None = None, kp_range: tuple[float, float] | None = None,
+             kd_range: tuple[float, float] | None = None) -> MapView:
     """Compute the map and draw it (picklable: runs in the offload process)."""
-    pm = performance_map(config, loop, n, specs, sampled=sampled)
+    pm = performance_map(config, loop, n, specs, kp_range, kd_range, sampled=sampled)
     return MapView(pm, perfmap_image(pm))
 
 
