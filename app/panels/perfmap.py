@@ -57,7 +57,7 @@ class PerfMapPanel:
         self.status = gui.add_html(_status("Full nonlinear simulations of the loop's step "
                                            "for every Kp-Kd cell; specs from the Tune tab."))
         self.image = gui.add_image(np.full((260, 330, 3), 255, np.uint8), format="png")
-        self.cell = gui.add_dropdown("Cell", (NO_CELL,), initial_value=NO_CELL)
+        self.cell = gui.add_dropdown("Map cell", (NO_CELL,), initial_value=NO_CELL)
         self.use = gui.add_button("Set gains to this cell", disabled=True)
         self.run.on_click(lambda _e: self.request())
         self.use.on_click(lambda _e: self._use_cell())

@@ -76,7 +76,7 @@ class UncertaintyPanel:
                                            initial_value=PRESETS[0],
                                            hint="from the current settings; intervals "
                                            "from an identification come with `identify`")
-            self.actions = gui.add_button_group("Rows", ("Add preset", "Clear"))
+            self.actions = gui.add_button_group("Rows", ("Add preset", "Clear rows"))
             self.rows = []
             for i in range(MAX_CORNER_KEYS):
                 key = gui.add_dropdown(f"Row {i + 1} key", keys, initial_value=NONE)
@@ -131,7 +131,7 @@ class UncertaintyPanel:
             lo.value, hi.value = a, b
 
     def _action(self, which: str) -> None:
-        if which == "Clear":
+        if which == "Clear rows":
             with self._bulk():
                 for k, _, _ in self.rows:
                     k.value = NONE

@@ -8,20 +8,44 @@ import time
 import pytest
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
-from .conftest import shot
+from .conftest import shot, wait_ready
 from .ui import metric, row, set_value, wait_metric_change
 
 pytestmark = pytest.mark.browser
+
+#: [ms] for the page to come up: these tests run long simulations in the server's offload
+#: process, and the shared machine may be busy
+READY_TIMEOUT = 120_000
+
+
+@pytest.fixture
+def page(browser, server):
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    pg = context.new_page()
+    pg.goto(server.url)
+    wait_ready(pg, timeout=READY_TIMEOUT)
+    yield pg
+    context.close()
 
 
 def x_plot(page):
     return page.locator(".uplot", has=page.locator(".u-title", has_text="x step response"))
 
 
-def band_shown(page, label: str = "band max"):
-    legend = x_plot(page).locator(".u-legend .u-series", has_text=label).first
-    return page.wait_for_function("(el) => !el.classList.contains('u-off')",
-                                  arg=legend.element_handle(), timeout=30_000)
+#: Whether the x plot's legend shows series ``label`` (queried afresh each time: uPlot
+#: rebuilds its legend when the series change).
+LEGEND_ON = """([label, on]) => {
+  const plot = [...document.querySelectorAll('.uplot')].find(
+      p => (p.querySelector('.u-title') || {}).textContent === 'x step response');
+  if (!plot) return false;
+  const item = [...plot.querySelectorAll('.u-legend .u-series')].find(
+      s => s.textContent.includes(label));
+  return !!item && item.classList.contains('u-off') !== on;
+}"""
+
+
+def band_shown(page, label: str = "band max", on: bool = True, timeout: float = 60_000):
+    page.wait_for_function(LEGEND_ON, arg=[label, on], timeout=timeout)
 
 
 def open_uncertainty(page):
@@ -47,8 +71,7 @@ def pick(page, label: str, option: str, timeout: float = 30.0) -> None:
 
 
 def test_an_uncertainty_row_puts_a_band_on_the_x_plot(page):
-    legend = x_plot(page).locator(".u-legend .u-series", has_text="band max").first
-    assert "u-off" in (legend.get_attribute("class") or "")  # nominal only at first
+    band_shown(page, on=False)  # nominal only at first
     assert page.locator('[data-metric="x.worst_overshoot_pct"]').count() == 0
     open_uncertainty(page)
     pick(page, "Row 1 key", "robot.mass")
@@ -63,9 +86,8 @@ def test_an_uncertainty_row_puts_a_band_on_the_x_plot(page):
     assert worst > nominal  # a 2.5 kg robot overshoots more than the 3 kg one
     shot(page, "uncertainty-band")
     # clearing the rows takes the band away again
-    page.get_by_role("button", name="Clear").click()
-    page.wait_for_function("(el) => el.classList.contains('u-off')",
-                           arg=legend.element_handle(), timeout=30_000)
+    page.get_by_role("button", name="Clear rows").click()
+    band_shown(page, on=False)
 
 
 def test_robust_tuning_and_the_map_set_the_gains(page):
@@ -83,7 +105,7 @@ def test_robust_tuning_and_the_map_set_the_gains(page):
     set_value(page, "Cells per axis", 8)
     page.get_by_role("button", name="Compute map").click()
     page.locator("#ot-perfmap[data-meets]").wait_for(timeout=60_000)
-    label = row(page, "Cell").locator("input").first.input_value()
+    label = row(page, "Map cell").locator("input").first.input_value()
     kp = float(re.match(r"Kp ([\d.e+-]+), Kd", label).group(1))
     old = metric(page, "x.overshoot_pct")
     page.get_by_role("button", name="Set gains to this cell").click()
