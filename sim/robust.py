@@ -32,8 +32,8 @@ from .controller import PDController
 from .errors import ConfigError
 from .executors import SerialExecutor
 from .metrics import AXES, AxisMetrics, batch_axis_metrics
-from .plants import ModelPlant, rk4_steps
-from .simulate import BATCH_KEYS, _frozen, _run
+from .plants import ModelPlant, TractionPlant, rk4_steps
+from .simulate import BATCH_KEYS, Camera, _frozen, _run, check_budget
 
 #: A box of more keys than this is sampled by the Latin hypercube only (2^6 = 64 corners).
 MAX_CORNER_KEYS = 6
@@ -204,6 +204,34 @@ class Box:
                                   f"{exc}") from None
 
 
+def box_from_identification(doc: Any, config: Config | None = None) -> tuple[Vary, ...]:
+    """The 95 % intervals of an identification (the JSON of ``omnituner identify
+    --json``: ``{"fitted": {key: {"value", "std", "ci95": [lo, hi]}}}``) as box rows;
+    keys the log could not determine (no interval) are left out. A whole-number key
+    takes the whole numbers that cover its interval."""
+    fitted = doc.get("fitted") if isinstance(doc, dict) else None
+    if not isinstance(fitted, dict):
+        raise ConfigError("--vary-from: not an identification: no \"fitted\" object "
+                          "(use the output of omnituner identify --json)")
+    varies = []
+    for key, est in fitted.items():
+        ci = est.get("ci95") if isinstance(est, dict) else None
+        if ci is None:
+            continue
+        if (not isinstance(ci, list) or len(ci) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           for v in ci)):
+            raise ConfigError(f"--vary-from: {key}: ci95 must be two numbers (got {ci!r})")
+        lo, hi = float(ci[0]), float(ci[1])
+        base = config or Config()
+        if key in override_keys(base) and type(_default(base, key)) is int:
+            lo, hi = float(math.floor(lo)), float(math.ceil(hi))
+        varies.append(make_vary(key, lo, hi, config))
+    if not varies:
+        raise ConfigError("--vary-from: the identification determined no interval")
+    return tuple(varies)
+
+
 def row_config(config: Config, keys: Sequence[str], row: Sequence[float]) -> Config:
     """``config`` with ``keys`` set to the values of ``row``, validated, in one pass
     (each changed section is rebuilt once, the whole config once)."""
@@ -286,7 +314,7 @@ def _stack(values: list[Any]) -> Any:
 
 #: ModelPlant and PDController attributes that depend on the config's numbers.
 _PLANT_ATTRS = ("A", "G", "dx", "dy", "L", "minv", "alpha", "beta", "wheel")
-_CONTROLLER_ATTRS = ("kp", "kd", "lim", "kp_h", "kd_h", "lim_h", "W", "C", "u_max")
+_CONTROLLER_ATTRS = ("kp", "kd", "lim", "kp_h", "kd_h", "lim_h", "W", "C", "FF", "u_max")
 _GAIN_ATTR = dict(zip(BATCH_KEYS, ("kp", "kd", "lim", "kp_h", "kd_h", "lim_h"), strict=True))
 
 
@@ -323,7 +351,20 @@ class _BatchCamera:
 
 
 def _model(config: Config) -> str:
-    return "paper" if config.plant.model == "paper" else "exact"
+    if config.plant.model == "paper":
+        return "paper"
+    return "exact+traction" if config.plant.traction else "exact"
+
+
+def _traction_rows(configs: list[Config], gains: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """Poses (R, K+1, 3) of rows on the traction plant, one at a time (each row's wheels
+    switch between rolling and slipping at their own times): the single-run code."""
+    out = np.empty((len(configs), n, 3))
+    for i, c in enumerate(configs):
+        one = {k: float(v[i]) for k, v in gains.items()}
+        poses, _, _, _ = _run(TractionPlant(c), PDController(c, gains=one), Camera(c, n), n)
+        out[i] = np.array(poses, dtype=float)
+    return out
 
 
 def run_chunk(chunk: Chunk) -> RowsResult:
@@ -337,29 +378,18 @@ def run_chunk(chunk: Chunk) -> RowsResult:
         if a.shape != (R,) or not np.all(np.isfinite(a)) or np.any(a < 0):
             raise ConfigError(f"batch {key} must hold {R} finite numbers >= 0")
     model = _model(base)
-    steps = rk4_steps(base) if chunk.steps is None else chunk.steps
-    # the constants of each distinct row, computed once by the single-run code
-    parts: dict[tuple[float, ...], tuple[Config, ModelPlant, PDController]] = {}
-    rows = []
+    n = base.samples + 1
+    by_values: dict[tuple[float, ...], Config] = {}
+    configs = []
     for row in chunk.values:
         k = tuple(float(x) for x in row)
-        if k not in parts:
-            c = row_config(base, chunk.keys, k)
-            parts[k] = c, ModelPlant(c, SCALAR, model=model, steps=steps), PDController(c)
-        rows.append(parts[k])
-    configs = [c for c, _, _ in rows]
-    plant = ModelPlant(base, VECTOR, start=tuple(np.full(R, v) for v in base.step.start),
-                       model=model, steps=steps)
-    for attr in _PLANT_ATTRS:
-        setattr(plant, attr, _stack([getattr(p, attr) for _, p, _ in rows]))
-    ctrl = PDController(base, VECTOR)
-    for attr in _CONTROLLER_ATTRS:
-        setattr(ctrl, attr, _stack([getattr(c, attr) for _, _, c in rows]))
-    for key, a in gains.items():
-        setattr(ctrl, _GAIN_ATTR[key], a)
-    n = base.samples + 1
-    poses, _, _, _ = _run(plant, ctrl, _BatchCamera(configs, n), n)
-    pose = np.stack([np.stack(np.broadcast_arrays(*p), axis=-1) for p in poses], axis=1)
+        if k not in by_values:
+            by_values[k] = row_config(base, chunk.keys, k)
+        configs.append(by_values[k])
+    if model == "exact+traction":
+        pose = _traction_rows(configs, gains, n)
+    else:
+        pose = _model_rows(base, configs, gains, model, chunk.steps, n)
     t = np.arange(n) * base.controller.period
     noise_pos = _stack([c.plant.camera_noise_pos for c in configs])
     noise_head = _stack([c.plant.camera_noise_heading for c in configs])
@@ -372,18 +402,45 @@ def run_chunk(chunk: Chunk) -> RowsResult:
                       pose=pose if chunk.keep_pose else None, model=model)
 
 
+def _model_rows(base: Config, configs: list[Config], gains: dict[str, np.ndarray], model: str,
+                steps: int | None, n: int) -> np.ndarray:
+    """Poses (R, K+1, 3) of rows on the ``exact`` or ``paper`` model in one batch, each
+    row with the constants its own single run would use."""
+    R = len(configs)
+    steps = rk4_steps(base) if steps is None else steps
+    parts: dict[int, tuple[ModelPlant, PDController]] = {}
+    rows = []
+    for c in configs:  # the constants of each distinct row, by the single-run code
+        if id(c) not in parts:
+            parts[id(c)] = ModelPlant(c, SCALAR, model=model, steps=steps), PDController(c)
+        rows.append(parts[id(c)])
+    plant = ModelPlant(base, VECTOR, start=tuple(np.full(R, v) for v in base.step.start),
+                       model=model, steps=steps)
+    for attr in _PLANT_ATTRS:
+        setattr(plant, attr, _stack([getattr(p, attr) for p, _ in rows]))
+    ctrl = PDController(base, VECTOR)
+    for attr in _CONTROLLER_ATTRS:
+        setattr(ctrl, attr, _stack([getattr(c, attr) for _, c in rows]))
+    for key, a in gains.items():
+        setattr(ctrl, _GAIN_ATTR[key], a)
+    poses, _, _, _ = _run(plant, ctrl, _BatchCamera(configs, n), n)
+    return np.stack([np.stack(np.broadcast_arrays(*p), axis=-1) for p in poses], axis=1)
+
+
 def run_steps(config: Config, keys: Sequence[str], values: np.ndarray) -> int:
     """RK4 steps per period that suit every row: the most any corner of the rows' range
     needs (the step count grows monotonically with each constant it depends on), or
     any row past 10 keys. A function of the rows alone, so every chunk uses it."""
     if len(values) == 0 or not keys:
-        return rk4_steps(config)
-    if len(keys) <= 10:
+        probes: Any = [()]
+    elif len(keys) <= 10:
         lo, hi = values.min(axis=0), values.max(axis=0)
         probes = itertools.product(*zip(lo, hi, strict=True))
     else:
         probes = {tuple(r) for r in values.tolist()}
-    return max(rk4_steps(row_config(config, keys, p)) for p in probes)
+    stiffest = max((row_config(config, keys, p) for p in probes), key=rk4_steps)
+    check_budget(stiffest, "exact")  # one simulation's budget holds for every row
+    return rk4_steps(stiffest)
 
 
 def chunk_bounds(rows: int) -> list[tuple[int, int]]:

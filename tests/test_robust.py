@@ -98,6 +98,21 @@ def test_each_row_is_the_simulation_of_its_own_config():
     assert len(late) and len(prompt) and late.min() > prompt.max()
 
 
+def test_with_traction_each_row_runs_the_traction_plant():
+    """Traction rows run one at a time on the traction plant: each is exactly its own
+    ordinary simulation, and the friction coefficient matters (slip on a slick floor)."""
+    base = cfg("plant.model=exact", "plant.traction=on", "step.duration=1.2",
+               "robot.com_height=0.04")
+    box = box_of("plant.friction_mu=0.05:0.8")
+    res = run_rows(base, box.keys, box.corners(), keep_pose=True)
+    assert res.model == "exact+traction"
+    for i, row in enumerate(box.corners()):
+        single = simulate(row_config(base, box.keys, row))
+        np.testing.assert_array_equal(res.pose[i], single.pose)
+    slick, grippy = res.pose
+    assert slick[-1, 0] < grippy[-1, 0] - 1e-3  # slipping wheels fall behind
+
+
 def test_chunks_give_the_same_bits_on_every_executor():
     base = cfg("plant.model=exact")
     box = box_of(BATTERY, MASS)
@@ -325,3 +340,23 @@ def test_bad_box_flags_are_one_line_exit_2(capsys, argv, match):
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("omnituner: error:") and match in err
+
+
+def test_a_box_from_an_identification(tmp_path, capsys):
+    doc = {"fitted": {"motor.alpha": {"value": 1.45, "std": 0.02, "ci95": [1.41, 1.49]},
+                      "motor.beta": {"value": None, "std": None, "ci95": None},
+                      "plant.camera_latency": {"value": 1, "std": None, "ci95": [0.6, 1.2]}}}
+    path = tmp_path / "fit.json"
+    path.write_text(json.dumps(doc))
+    code, out, err = run(capsys, "robust", "--vary-from", str(path), "--samples", "0",
+                         "--set", "step.duration=1", "--executor", "serial", "--json")
+    assert code == 0, err
+    values = [s["values"] for s in json.loads(out)["samples"]]
+    assert values == [{"motor.alpha": a, "plant.camera_latency": k}
+                      for a in (1.41, 1.49) for k in (0, 2)]  # beta undetermined: left out
+    path.write_text(json.dumps({"rms": 1}))
+    code, out, err = run(capsys, "robust", "--vary-from", str(path))
+    assert code == 2 and "not an identification" in err and err.count("\n") == 1
+    path.write_text("{")
+    code, out, err = run(capsys, "robust", "--vary-from", str(path))
+    assert code == 2 and "is not JSON" in err and err.count("\n") == 1

@@ -120,6 +120,9 @@ def add_box_args(p: argparse.ArgumentParser, samples: int = 16) -> None:
     p.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI",
                    help="vary a numeric config key over LO..HI, e.g. motor.u_max=10.8:12.6 "
                    "(repeatable; integer keys take whole values)")
+    p.add_argument("--vary-from", default=None, metavar="FILE",
+                   help="also vary each key over the 95 %% interval of an identification "
+                   "(the JSON of omnituner identify --json)")
     p.add_argument("--samples", type=integer, default=samples, metavar="N",
                    help=f"Latin-hypercube samples besides the corners (default {samples})")
     p.add_argument("--seed", type=integer, default=0, help="seed of the Latin hypercube")
@@ -134,10 +137,30 @@ def executor_from(args: argparse.Namespace):
 
 def sampled_from(args: argparse.Namespace, config, executor):
     """The box of ``--vary`` sampled by ``--samples``/``--seed``, on ``executor``."""
-    from sim.robust import Box, parse_vary, sample_box
+    from sim.robust import Box, box_from_identification, parse_vary, sample_box
 
-    box = Box(tuple(parse_vary(v, config) for v in args.vary))
-    return sample_box(config, box, args.samples, args.seed, executor)
+    varies = tuple(parse_vary(v, config) for v in args.vary)
+    if getattr(args, "vary_from", None):
+        varies += box_from_identification(read_json(args.vary_from, "--vary-from"), config)
+    return sample_box(config, Box(varies), args.samples, args.seed, executor)
+
+
+def has_box(args: argparse.Namespace) -> bool:
+    return bool(args.vary or getattr(args, "vary_from", None))
+
+
+def read_json(path: str, flag: str) -> Any:
+    """A JSON file, or a one-line error naming ``flag`` and what is wrong."""
+    from sim.errors import OmnitunerError
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except OSError as exc:
+        raise OmnitunerError(f"{flag}: cannot read {path}: {exc.strerror}") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise OmnitunerError(f"{flag}: {path} is not JSON: {str(exc).splitlines()[0]}") \
+            from None
 
 
 def axis_table(rows: dict[str, Any]) -> list[str]:

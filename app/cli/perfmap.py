@@ -33,9 +33,9 @@ def cmd_map(args: argparse.Namespace) -> int:
     specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
                   settling_time=args.settling_time)
     kp_range, kd_range = _range(args.kp_range, "--kp-range"), _range(args.kd_range, "--kd-range")
-    if args.robust and not args.vary:
+    if args.robust and not common.has_box(args):
         raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI")
-    if args.vary and not args.robust:
+    if common.has_box(args) and not args.robust:
         raise OmnitunerError("--vary needs --robust")
     if args.robust:
         common.sampled_from(args, config, None)  # every flag checked before workers start

@@ -13,7 +13,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
     from sim.robust import robust
 
     config = common.config_from(args)
-    if not args.vary:
+    if not common.has_box(args):
         raise OmnitunerError("robust needs at least one --vary KEY=LO:HI, "
                              "e.g. --vary motor.u_max=10.8:12.6")
     common.sampled_from(args, config, None)  # every flag checked before workers start

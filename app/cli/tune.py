@@ -17,7 +17,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
                   settling_time=args.settling_time)
     if args.robust:
-        if not args.vary:
+        if not common.has_box(args):
             raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI, "
                                  "e.g. --vary motor.u_max=10.8:12.6")
         common.sampled_from(args, config, None)  # every flag checked before workers start
@@ -25,7 +25,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
             result = tune(config, specs, args.loop,
                           sampled=common.sampled_from(args, config, executor))
     else:
-        if args.vary or args.scheduler or args.executor != "local":
+        if common.has_box(args) or args.scheduler or args.executor != "local":
             raise OmnitunerError("--vary, --executor and --scheduler need --robust")
         result = tune(config, specs, args.loop)
     if args.json:
