@@ -2,8 +2,9 @@
 
 Rows of key, low, high (up to :data:`sim.robust.MAX_CORNER_KEYS`); presets fill rows
 from the current settings: "battery 10.8-12.6 V", "payload +0-0.5 kg", "latency 0-2
-frames", "α, β ±10 %". (Intervals from the last identification's 95 % confidence come
-when ``identify`` exists.) The box is sampled at its corners plus a seeded Latin
+frames", "α, β ±10 %". (The dashboard has no identification yet, so "from the last
+identification's 95 % intervals" is the command line's ``--vary-from FILE`` for now.)
+The box is sampled at its corners plus a seeded Latin
 hypercube of ``Samples`` points; :meth:`UncertaintyPanel.value` gives it, checked, or
 None when no row is set.
 """
@@ -74,8 +75,9 @@ class UncertaintyPanel:
                 "bands on the response plots.")
             self.preset = gui.add_dropdown("Uncertainty preset", PRESETS,
                                            initial_value=PRESETS[0],
-                                           hint="from the current settings; intervals "
-                                           "from an identification come with `identify`")
+                                           hint="from the current settings; an "
+                                           "identification's intervals: omnituner robust "
+                                           "--vary-from fit.json")
             self.actions = gui.add_button_group("Rows", ("Add preset", "Clear rows"))
             self.rows = []
             for i in range(MAX_CORNER_KEYS):
