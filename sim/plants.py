@@ -211,13 +211,14 @@ class ModelPlant:
             self.A, self.G, self.alpha, self.beta, self.minv = _batch_matrices(
                 config, self.model, params)
             size = len(np.atleast_1d(next(iter(params.values()))))
-            self.steps = max(rk4_steps(member_config(config, params, i)) for i in range(size))
+            self.steps = int(steps) if steps is not None else max(
+                rk4_steps(member_config(config, params, i)) for i in range(size))
         else:
             self.A = [[float(v) for v in row] for row in damping_matrix(config, self.model)]
             self.G = [[float(v) for v in row] for row in input_matrix(config)]
             self.minv = (1.0 / r.mass, 1.0 / r.inertia)
             self.alpha, self.beta = config.motor.alpha, config.motor.beta
-            self.steps = rk4_steps(config)
+            self.steps = rk4_steps(config) if steps is None else int(steps)
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
         if steps is not None:  # RK4 steps per period, shared by rows of different plants

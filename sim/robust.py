@@ -32,7 +32,7 @@ from .controller import PDController
 from .errors import ConfigError
 from .executors import SerialExecutor
 from .metrics import AXES, AxisMetrics, batch_axis_metrics
-from .plants import ModelPlant, TractionPlant, rk4_steps
+from .plants import PARAM_KEYS, ModelPlant, TractionPlant, rk4_steps
 from .simulate import BATCH_KEYS, Camera, _frozen, _run, check_budget
 
 #: A box of more keys than this is sampled by the Latin hypercube only (2^6 = 64 corners).
@@ -402,25 +402,45 @@ def run_chunk(chunk: Chunk) -> RowsResult:
                       pose=pose if chunk.keep_pose else None, model=model)
 
 
+#: The settings the ``exact``/``paper`` model's constants depend on (besides the layout).
+_PLANT_KEYS = ("robot.L", "robot.mass", "robot.inertia", "robot.wheel_radius_mm",
+               "robot.rollers", "robot.half_gap_mm", "motor.alpha", "motor.beta")
+
+
+def _varied_plant_keys(base: Config, configs: list[Config]) -> set[str]:
+    """The plant settings that differ between the rows."""
+    return {k for k in _PLANT_KEYS
+            if any(_default(c, k) != _default(base, k) for c in configs)}
+
+
 def _model_rows(base: Config, configs: list[Config], gains: dict[str, np.ndarray], model: str,
                 steps: int | None, n: int) -> np.ndarray:
     """Poses (R, K+1, 3) of rows on the ``exact`` or ``paper`` model in one batch, each
     row with the constants its own single run would use."""
     R = len(configs)
     steps = rk4_steps(base) if steps is None else steps
-    parts: dict[int, tuple[ModelPlant, PDController]] = {}
-    rows = []
-    for c in configs:  # the constants of each distinct row, by the single-run code
-        if id(c) not in parts:
-            parts[id(c)] = ModelPlant(c, SCALAR, model=model, steps=steps), PDController(c)
-        rows.append(parts[id(c)])
-    plant = ModelPlant(base, VECTOR, start=tuple(np.full(R, v) for v in base.step.start),
-                       model=model, steps=steps)
-    for attr in _PLANT_ATTRS:
-        setattr(plant, attr, _stack([getattr(p, attr) for p, _ in rows]))
+    start = tuple(np.full(R, v) for v in base.step.start)
+    controllers: dict[int, PDController] = {}
+    for c in configs:  # the controller constants of each distinct row
+        if id(c) not in controllers:
+            controllers[id(c)] = PDController(c)
+    varied = _varied_plant_keys(base, configs)
+    if model == "exact" and varied <= set(PARAM_KEYS):
+        # only α, β, m, J differ: the exact model's own batch form of its matrices
+        params = {k: np.array([float(_default(c, k)) for c in configs]) for k in varied}
+        plant = ModelPlant(base, VECTOR, start=start, model=model, params=params or None,
+                           steps=steps)
+    else:  # anything else: each distinct row's constants by the single-run code
+        parts: dict[int, ModelPlant] = {}
+        for c in configs:
+            if id(c) not in parts:
+                parts[id(c)] = ModelPlant(c, SCALAR, model=model, steps=steps)
+        plant = ModelPlant(base, VECTOR, start=start, model=model, steps=steps)
+        for attr in _PLANT_ATTRS:
+            setattr(plant, attr, _stack([getattr(parts[id(c)], attr) for c in configs]))
     ctrl = PDController(base, VECTOR)
     for attr in _CONTROLLER_ATTRS:
-        setattr(ctrl, attr, _stack([getattr(c, attr) for _, c in rows]))
+        setattr(ctrl, attr, _stack([getattr(controllers[id(c)], attr) for c in configs]))
     for key, a in gains.items():
         setattr(ctrl, _GAIN_ATTR[key], a)
     poses, _, _, _ = _run(plant, ctrl, _BatchCamera(configs, n), n)
