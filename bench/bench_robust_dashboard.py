@@ -59,7 +59,8 @@ def main() -> int:
     from playwright.sync_api import sync_playwright
 
     kps = [40.0 + 2.5 * i for i in range(args.changes)]
-    want = {kp: expected(kp) for kp in kps}
+    busy_kps = [kp + 1.25 for kp in kps]  # other values: each one is a change
+    want = {kp: expected(kp) for kp in kps + busy_kps}
     server = Server()
     out: dict[str, float | int | bool] = {"changes": args.changes, "n": args.n}
     try:
@@ -72,17 +73,23 @@ def main() -> int:
             other.wait_for_selector('[data-metric="x.overshoot_pct"]', timeout=120_000)
             start_robust_map(other, args.n)
             t0 = time.monotonic()
-            busy = [measure(page, kp, want[kp]) for kp in reversed(kps)]
+            busy = []  # only the changes made while the map was still computing
+            for kp in busy_kps:
+                if other.locator("#ot-perfmap", has_text="Computing").count() == 0:
+                    break
+                busy.append(measure(page, kp, want[kp]))
             elapsed = time.monotonic() - t0
-            still = other.locator("#ot-perfmap", has_text="Computing").count() > 0
             other.locator("#ot-perfmap[data-meets]").wait_for(timeout=600_000)
             out["map_s_after_changes"] = time.monotonic() - t0
     finally:
         server.stop()
     out["quiet_median_ms"] = statistics.median(quiet) * 1e3
+    if not busy:
+        print("the map finished before the first change: raise --n", file=sys.stderr)
+        return 1
     out["busy_median_ms"] = statistics.median(busy) * 1e3
     out["ratio"] = out["busy_median_ms"] / out["quiet_median_ms"]
-    out["map_still_running_after_changes"] = still
+    out["busy_changes"] = len(busy)
     out["changes_s"] = elapsed
     if args.json:
         print(json.dumps(out))
@@ -91,8 +98,8 @@ def main() -> int:
     print(f"  quiet:                    median {out['quiet_median_ms']:7.1f} ms")
     print(f"  while a robust map runs:  median {out['busy_median_ms']:7.1f} ms   "
           f"ratio {out['ratio']:.2f} (target <= 2)")
-    print(f"  the map was {'still' if still else 'NOT'} running when the changes ended "
-          f"({elapsed:.1f} s); it finished {out['map_s_after_changes']:.1f} s after they began")
+    print(f"  {len(busy)} changes made while the map was computing ({elapsed:.1f} s); the map "
+          f"finished {out['map_s_after_changes']:.1f} s after they began")
     return 0
 
 
