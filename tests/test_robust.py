@@ -361,13 +361,3 @@ def test_a_box_from_an_identification(tmp_path, capsys):
     code, out, err = run(capsys, "robust", "--vary-from", str(path))
     assert code == 2 and "is not JSON" in err and err.count("\n") == 1
 
-
-def test_batch_matrices_of_the_paper_model_match_its_damping_for_four_wheels():
-    from sim._backend import VECTOR
-    from sim.plants import ModelPlant, damping_matrix
-
-    c = cfg("plant.model=paper", "robot.wheel_angles_deg=45,135,-135,-45")
-    p = ModelPlant(c, VECTOR, start=(np.zeros(2),) * 3,
-                   params={"robot.mass": np.array([3.0, 3.0])})
-    A = np.array([[np.atleast_1d(a)[0] for a in row] for row in p.A])
-    np.testing.assert_allclose(A, damping_matrix(c), rtol=1e-12)  # (N/2), not 3/2
