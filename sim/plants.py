@@ -201,7 +201,8 @@ class ModelPlant:
 
     ``params`` (vector backend only) maps keys of :data:`PARAM_KEYS` to arrays of
     shape (B,): each member of the batch then has its own α, β, m or J. All members
-    share one RK4 step count, the largest any of them needs; ``steps`` sets it instead.
+    share one RK4 step count, the largest any of them needs; ``steps`` (RK4 steps per
+    period, e.g. shared by the rows of a robust batch) sets it instead.
     """
 
     def __init__(self, config: Config, backend: Backend = SCALAR, start: Any = None,
@@ -218,20 +219,22 @@ class ModelPlant:
             self.A, self.G, self.alpha, self.beta, self.minv = _batch_matrices(
                 config, self.model, params)
             size = len(np.atleast_1d(next(iter(params.values()))))
-            A = np.stack([np.stack([np.broadcast_to(a, (size,)) for a in row])
-                          for row in self.A])  # (3, 3, B)
-            top = np.broadcast_to(self.alpha * config.motor.u_max / self.beta, (size,))
-            self.steps = max(rk4_steps(config, A[:, :, i], float(top[i])) for i in range(size))
+            if steps is not None:
+                self.steps = int(steps)
+            else:  # the largest count any member needs, from its own matrices
+                A = np.stack([np.stack([np.broadcast_to(a, (size,)) for a in row])
+                              for row in self.A])  # (3, 3, B)
+                top = np.broadcast_to(self.alpha * config.motor.u_max / self.beta, (size,))
+                self.steps = max(rk4_steps(config, A[:, :, i], float(top[i]))
+                                 for i in range(size))
         else:
             self.A = [[float(v) for v in row] for row in damping_matrix(config, self.model)]
             self.G = [[float(v) for v in row] for row in input_matrix(config)]
             self.minv = (1.0 / r.mass, 1.0 / r.inertia)
             self.alpha, self.beta = config.motor.alpha, config.motor.beta
-            self.steps = rk4_steps(config)
+            self.steps = rk4_steps(config) if steps is None else int(steps)
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
-        if steps is not None:  # RK4 steps per period, shared by rows of different plants
-            self.steps = int(steps)
         self.h = config.controller.period / self.steps
         x0, y0, t0 = config.step.start if start is None else start
         zero = 0.0 * x0
