@@ -378,19 +378,24 @@ def _coerce(name: str, default: Any, value: Any) -> Any:
             raise ConfigError(f"{name} must be a string (got {_got(value)})")
         return value
     if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{name} must be a list of numbers (got {_got(value)})")
-        out = []
-        if len(value) > MAX_WHEELS * 4:
-            raise ConfigError(f"{name} must be a short list of numbers (got {len(value)})")
-        for i, v in enumerate(value):
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"{name}[{i}] must be a number (got {_got(v)})")
-            if isinstance(v, int) and v.bit_length() > _LONGEST_INT_BITS:
-                raise ConfigError(f"{name}[{i}] is an integer far out of range")
-            out.append(float(v))
-        return tuple(out)
+        return _coerce_numbers(name, value)
     raise ConfigError(f"{name} has an unsupported type")  # pragma: no cover
+
+
+def _coerce_numbers(name: str, value: Any) -> tuple[float, ...]:
+    """A JSON list of numbers (wheel angles, a pose) as a tuple of floats."""
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{name} must be a list of numbers (got {_got(value)})")
+    if len(value) > MAX_WHEELS * 4:
+        raise ConfigError(f"{name} must be a short list of numbers (got {len(value)})")
+    out = []
+    for i, v in enumerate(value):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"{name}[{i}] must be a number (got {_got(v)})")
+        if isinstance(v, int) and v.bit_length() > _LONGEST_INT_BITS:
+            raise ConfigError(f"{name}[{i}] is an integer far out of range")
+        out.append(float(v))
+    return tuple(out)
 
 
 def _from_mapping(cls: type, data: Any, prefix: str, default: Any) -> Any:

@@ -122,7 +122,7 @@ class DaskExecutor(SerialExecutor):
         client = getattr(self, "_client", None)
         if client is not None:
             client.close()
-            self._client = None
+            del self._client
         if self._cluster is not None:
             self._cluster.close()
             self._cluster = None

@@ -198,8 +198,8 @@ def log_config(config: Config, log: RobotLog) -> Config:
         raise LogError(f"{log.source}: {duration:g} s long; a fit takes at most {step.hi:g} s "
                        "(cut the log)")
     x0, y0, th0 = (float(v) for v in log.pose[0])
-    target = config.step.target if log.target is None else tuple(float(v) for v in
-                                                                 log.target[-1])
+    target = config.step.target if log.target is None else (
+        float(log.target[-1][0]), float(log.target[-1][1]), float(log.target[-1][2]))
     try:
         return replace(config,
                        step=replace(config.step, start=(x0, y0, math.remainder(th0, 2 * math.pi)),
@@ -407,6 +407,61 @@ def _combination_name(v: np.ndarray, names: Sequence[str]) -> str:
                    "/(" + "·".join(den) + ")" if den else "")
 
 
+def _estimates(phi: np.ndarray, Jw: np.ndarray, s2: float, tq: float, names: list[str],
+               cont: list[str], structural: bool, base: Config, warnings: list[str]
+               ) -> tuple[dict[str, Estimate], dict[str, Estimate], bool]:
+    """The fitted values with std and interval (or not determined), the ratios when only
+    those are identifiable, and whether the log identifies the values; appends warnings."""
+    fitted: dict[str, Estimate] = {}
+    combos: dict[str, Estimate] = {}
+    identifiable = True
+    std_phi, flat = _uncertainty(Jw, len(phi), s2)
+    weight = np.zeros(len(phi))
+    if flat is not None:
+        identifiable = False
+        worst, dirs = flat
+        weight = np.sqrt(np.sum(dirs**2, axis=0))  # share of each key in the flat span
+        size = (f"a factor {math.exp(worst):.3g} either way fits as well"
+                if worst < 50 else "any value fits as well")
+        what = (_combination_name(dirs[0], names) if len(dirs) == 1 else
+                "any of " + ", ".join(n for n, w in zip(names, weight, strict=True)
+                                      if w > 0.2))
+        warnings.append(f"not identifiable: the log hardly constrains {what} ({size}): "
+                        "excite the robot more (a longer or richer move)")
+    est = {}
+    for j, n in enumerate(names):
+        value = float(np.exp(phi[j]))
+        if weight[j] > 0.2 or not std_phi[j] < MAX_LOG_STD:
+            est[n] = Estimate(None, None, None)  # a value along a flat direction
+            if identifiable or weight[j] <= 0.2:
+                warnings.append(f"not identifiable: the log does not determine {n}")
+            identifiable = False
+        else:
+            est[n] = Estimate(value, value * float(std_phi[j]),
+                              (float(np.exp(phi[j] - tq * std_phi[j])),
+                               float(np.exp(phi[j] + tq * std_phi[j]))))
+    if identifiable:
+        for n, e in est.items():
+            if e.std is not None and e.value and e.std > POOR_REL_STD * e.value:
+                warnings.append(f"{n} is poorly determined "
+                                f"(± {100 * e.std / e.value:.0f} %)")
+    if structural:
+        identifiable = False
+        combos = {n: e for n, e in est.items() if e.value is not None}
+        text = ", ".join(f"{n} = {e.value:.4g} {UNITS[n]}" for n, e in combos.items())
+        anchor = (f"the assumed motor.beta = {base.motor.beta:g} kg/s"
+                  if "motor.beta" not in cont else "nothing the log holds")
+        warnings.append(
+            "not identifiable: a log of poses (and voltages) fixes only "
+            "robot.mass/motor.alpha, robot.inertia/motor.alpha and motor.beta/motor.alpha "
+            f"({text}); motor.alpha, robot.mass and robot.inertia together would rest on "
+            f"{anchor}: weigh the robot and fit without robot.mass")
+        fitted.update({k: Estimate(None, None, None) for k in cont})
+    else:
+        fitted.update(est)
+    return fitted, combos, identifiable
+
+
 def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_FIT,
              progress: Callable[[float, str], None] | None = None) -> IdentifyResult:
     """Fit the keys ``fit`` (of :data:`FIT_KEYS`) of ``config`` to ``log``.
@@ -463,50 +518,8 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     combos: dict[str, Estimate] = {}
     identifiable = True
     if len(phi):
-        std_phi, flat = _uncertainty(Jw, len(phi), s2)
-        weight = np.zeros(len(phi))
-        if flat is not None:
-            identifiable = False
-            worst, dirs = flat
-            weight = np.sqrt(np.sum(dirs**2, axis=0))  # share of each key in the flat span
-            size = (f"a factor {math.exp(worst):.3g} either way fits as well"
-                    if worst < 50 else "any value fits as well")
-            what = (_combination_name(dirs[0], names) if len(dirs) == 1 else
-                    "any of " + ", ".join(n for n, w in zip(names, weight, strict=True)
-                                          if w > 0.2))
-            warnings.append(f"not identifiable: the log hardly constrains {what} ({size}): "
-                            "excite the robot more (a longer or richer move)")
-        est = {}
-        for j, n in enumerate(names):
-            value = float(np.exp(phi[j]))
-            if weight[j] > 0.2 or not std_phi[j] < MAX_LOG_STD:
-                est[n] = Estimate(None, None, None)  # a value along a flat direction
-                if identifiable or weight[j] <= 0.2:
-                    warnings.append(f"not identifiable: the log does not determine {n}")
-                identifiable = False
-            else:
-                est[n] = Estimate(value, value * float(std_phi[j]),
-                                  (float(np.exp(phi[j] - tq * std_phi[j])),
-                                   float(np.exp(phi[j] + tq * std_phi[j]))))
-        if identifiable:
-            for n, e in est.items():
-                if e.std > POOR_REL_STD * e.value:
-                    warnings.append(f"{n} is poorly determined "
-                                    f"(± {100 * e.std / e.value:.0f} %)")
-        if structural:
-            identifiable = False
-            combos = {n: e for n, e in est.items() if e.value is not None}
-            text = ", ".join(f"{n} = {e.value:.4g} {UNITS[n]}" for n, e in combos.items())
-            anchor = (f"the assumed motor.beta = {base.motor.beta:g} kg/s"
-                      if "motor.beta" not in cont else "nothing the log holds")
-            warnings.append(
-                "not identifiable: a log of poses (and voltages) fixes only "
-                "robot.mass/motor.alpha, robot.inertia/motor.alpha and motor.beta/motor.alpha "
-                f"({text}); motor.alpha, robot.mass and robot.inertia together would rest on "
-                f"{anchor}: weigh the robot and fit without robot.mass")
-            fitted.update({k: Estimate(None, None, None) for k in cont})
-        else:
-            fitted.update(est)
+        fitted, combos, identifiable = _estimates(phi, Jw, s2, tq, names, cont, structural,
+                                                  base, warnings)
     final = {k: float(v[0]) for k, v in to_params(phi[None, :]).items()} if len(phi) else {}
     if fit_latency:
         fitted[LATENCY] = _latency_estimate(costs, lat)
@@ -519,7 +532,8 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     for d in (d_final, d_init):
         d[:, 2] = wrap(VECTOR, d[:, 2])
     rms, rms0 = _rms(d_final), _rms(d_init)
-    start = tuple(float(v) for v in (*(prob.p0 + x[-3:-1]), z[0, 2] + x[-1]))
+    xy = prob.p0 + x[-3:-1]
+    start = (float(xy[0]), float(xy[1]), float(z[0, 2] + x[-1]))
     closed = None
     if not log.open_loop and log.target is None:
         closed = (_closed_loop_rms(base, z, lat0, base.step.start),
@@ -571,13 +585,13 @@ def _parametrization(base: Config, cont: list[str], structural: bool):
         hi = np.log([LIMITS[k].hi / a.lo for k, _ in RATIOS])
         return names, phi0, to_params, (lo, hi)
 
-    def to_params(phis: np.ndarray) -> dict[str, np.ndarray]:  # noqa: F811
+    def direct(phis: np.ndarray) -> dict[str, np.ndarray]:
         return {k: np.exp(phis[:, j]) for j, k in enumerate(cont)}
 
     phi0 = np.log([float(_value(base, k)) for k in cont]) if cont else np.zeros(0)
     lo = np.log([LIMITS[k].lo for k in cont]) if cont else np.zeros(0)
     hi = np.log([LIMITS[k].hi for k in cont]) if cont else np.zeros(0)
-    return list(cont), phi0, to_params, (lo, hi)
+    return list(cont), phi0, direct, (lo, hi)
 
 
 def _search(prob: _Problem, x: np.ndarray, lat: int, fit_latency: bool, latencies: list[int],

@@ -128,7 +128,7 @@ def pose_metrics(t: np.ndarray, pose: np.ndarray, start, target,
 
 def _first_index(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index of the first True per row, and whether there is one."""
-    has = mask.any(axis=1)
+    has = np.asarray(mask.any(axis=1))
     return np.argmax(mask, axis=1), has
 
 

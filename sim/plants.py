@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any
+from functools import partial
+from typing import Any, cast
 
 import numpy as np
 
@@ -158,6 +159,9 @@ class _WheelBook:
                 if load < 0:
                     self.tip = (self.t, i)
                     return
+
+    def _body_velocity(self) -> tuple[float, float, float]:  # pragma: no cover
+        raise NotImplementedError  # each traction plant reads its own body's velocity
 
     def record(self, U: list[float]) -> tuple:
         """Append this sample's wheel state (rim and contact speed, force, load), with
@@ -351,8 +355,10 @@ class PymunkPlant(_WheelBook):
                         lib.cpBodySetTorque, lib.cpSpaceStep)
         else:  # the same calls through pymunk's public properties
             B = pymunk.Body
-            self._io = (self.body, self.space, B.velocity.fget, B.angular_velocity.fget,
-                        B.angle.fget, B.force.fset, B.torque.fset, pymunk.Space.step)
+            prop = partial(cast, property)
+            self._io = (self.body, self.space, prop(B.velocity).fget,
+                        prop(B.angular_velocity).fget, prop(B.angle).fget,
+                        prop(B.force).fset, prop(B.torque).fset, pymunk.Space.step)
 
     def pose(self) -> tuple[float, float, float]:
         p = self.body.position
@@ -616,7 +622,7 @@ class TractionPlant(_WheelBook):
         """Hold the wheel voltages U for one control period."""
         C = self.C
         aU = [C.alpha * u for u in U]
-        a0 = self._period_start(U)  # settles the modes for U
+        a0: tuple | None = self._period_start(U)  # settles the modes for U
         remaining, events = self.T, 0
         g0 = k0 = None
         while remaining > 1e-12 * self.T:

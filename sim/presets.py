@@ -11,11 +11,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import stat
 import sys
 from pathlib import Path
 from typing import Any
 
+from . import files
 from .config import Config, apply_overrides, from_dict, to_dict
 from .errors import ConfigError, PresetError
 
@@ -50,6 +50,25 @@ def _reject_constant(token: str) -> Any:
 
 def parse_preset_text(text: str, source: str = "preset") -> dict[str, Any]:
     """Parse and check a preset document; returns it with ``config`` as a :class:`Config`."""
+    doc = _parse_json(text, source)
+    _check_fields(doc, source)
+    try:
+        config = from_dict(doc["config"])
+    except ConfigError as exc:
+        raise PresetError(f"{source}: config.{exc}" if str(exc).startswith(
+            ("robot", "motor", "controller", "plant", "step")) else f"{source}: {exc}") from None
+    out = dict(doc)
+    out["config"] = config
+    return out
+
+
+#: A preset's top-level fields, and the longest text each string field may hold.
+PRESET_FIELDS = ("schema", "name", "note", "saved_at", "config", "metrics")
+TEXT_FIELD_LIMITS = (("name", 200), ("note", 10_000), ("saved_at", 64))
+
+
+def _parse_json(text: str, source: str) -> dict[str, Any]:
+    """The JSON object of a preset's text, every way it can fail named in one line."""
     if len(text) > MAX_PRESET_BYTES:
         raise PresetError(f"{source}: larger than {MAX_PRESET_BYTES // 1000} kB")
     try:
@@ -65,14 +84,18 @@ def parse_preset_text(text: str, source: str = "preset") -> dict[str, Any]:
         raise PresetError(f"{source}: holds a number too long to read") from None
     if not isinstance(doc, dict):
         raise PresetError(f"{source}: a preset must be a JSON object")
+    return doc
+
+
+def _check_fields(doc: dict[str, Any], source: str) -> None:
+    """The schema, the known fields, the text fields' types and lengths, the metrics."""
     if doc.get("schema") != SCHEMA:
         raise PresetError(f"{source}: field schema must be {SCHEMA!r} (got {doc.get('schema')!r})")
-    allowed = {"schema", "name", "note", "saved_at", "config", "metrics"}
     for key in doc:
-        if key not in allowed:
+        if key not in PRESET_FIELDS:
             raise PresetError(f"{source}: unknown field {key!r}; a preset has "
-                              f"{', '.join(sorted(allowed))}")
-    for key, longest in (("name", 200), ("note", 10_000), ("saved_at", 64)):
+                              f"{', '.join(sorted(PRESET_FIELDS))}")
+    for key, longest in TEXT_FIELD_LIMITS:
         if key in doc and not isinstance(doc[key], str):
             raise PresetError(f"{source}: field {key} must be a string")
         if key in doc and len(doc[key]) > longest:
@@ -81,14 +104,6 @@ def parse_preset_text(text: str, source: str = "preset") -> dict[str, Any]:
         _check_metrics(doc["metrics"], source)
     if "config" not in doc:
         raise PresetError(f"{source}: field config is missing")
-    try:
-        config = from_dict(doc["config"])
-    except ConfigError as exc:
-        raise PresetError(f"{source}: config.{exc}" if str(exc).startswith(
-            ("robot", "motor", "controller", "plant", "step")) else f"{source}: {exc}") from None
-    out = dict(doc)
-    out["config"] = config
-    return out
 
 
 def _check_metrics(metrics: Any, source: str) -> None:
@@ -107,61 +122,9 @@ def _check_metrics(metrics: Any, source: str) -> None:
 
 
 def read_text_file(path: str | Path, limit: int = MAX_PRESET_BYTES) -> str:
-    """The UTF-8 text of a regular file of at most ``limit`` bytes, read without blocking.
-
-    A FIFO, a device (``/dev/zero``, ``/dev/urandom``, a terminal behind ``/dev/stdin``),
-    a socket or a folder is refused at once, before any byte is read: the file is opened
-    with ``O_NONBLOCK`` (so opening a FIFO never waits for a writer) and ``fstat`` of the
-    open descriptor must say it is a regular file whose size is within ``limit``. The read
-    itself stops at ``limit + 1`` bytes, should the file grow meanwhile.
-    """
-    path = Path(path)
-    try:
-        before = os.stat(path)  # refuse special files without even opening them
-        if not stat.S_ISREG(before.st_mode):
-            raise PresetError(f"{path}: not a regular file ({_kind(before.st_mode)})")
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
-    except PresetError:
-        raise
-    except FileNotFoundError:
-        raise PresetError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise PresetError(f"{path}: cannot open ({exc.strerror or exc})") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):  # swapped for something else since the stat
-            raise PresetError(f"{path}: not a regular file ({_kind(st.st_mode)})")
-        if st.st_size > limit:
-            raise PresetError(f"{path}: {st.st_size} bytes, larger than {limit // 1000} kB")
-        chunks, total = [], 0
-        while total <= limit:
-            chunk = os.read(fd, min(65536, limit + 1 - total))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            total += len(chunk)
-        if total > limit:
-            raise PresetError(f"{path}: larger than {limit // 1000} kB")
-        data = b"".join(chunks)
-    except PresetError:
-        raise
-    except OSError as exc:
-        raise PresetError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    finally:
-        os.close(fd)
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise PresetError(f"{path}: not UTF-8 text") from None
-
-
-def _kind(mode: int) -> str:
-    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
-                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-                       (stat.S_ISSOCK, "a socket")):
-        if test(mode):
-            return name
-    return "not a plain file"
+    """The UTF-8 text of a regular preset file, read without blocking
+    (:func:`sim.files.read_text_file`)."""
+    return files.read_text_file(path, limit, PresetError)
 
 
 def read_preset(name_or_path: str | Path) -> dict[str, Any]:

@@ -32,10 +32,13 @@ import zipfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .errors import LogError
+from .errors import ConfigError, LogError
+from .files import read_regular_file
+from .textnum import parse_float
 
 #: Largest log file (CSV, bag file or zip) accepted [bytes].
 MAX_LOG_BYTES = 50_000_000
@@ -57,8 +60,10 @@ _U = re.compile(r"^u(\d+)$")
 
 
 def _frozen(a: np.ndarray | None) -> np.ndarray | None:
-    if a is None:
-        return None
+    return None if a is None else _frozen_array(a)
+
+
+def _frozen_array(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=float)
     a.setflags(write=False)
     return a
@@ -122,7 +127,7 @@ class RobotLog:
 
     def with_times(self, t: np.ndarray) -> RobotLog:
         """The same log with other sample times (e.g. exactly k T)."""
-        return RobotLog(t=_frozen(t), pose=self.pose, voltages=self.voltages,
+        return RobotLog(t=_frozen_array(t), pose=self.pose, voltages=self.voltages,
                         target=self.target, source=self.source, messages=self.messages,
                         note=self.note)
 
@@ -142,7 +147,7 @@ def make_log(t, pose, voltages=None, target=None, source: str = "log",
         i = int(back[0])
         raise LogError(f"{source}: time does not increase at row {i + 2} "
                        f"(t = {t[i + 1]:g} s after {t[i]:g} s)")
-    return RobotLog(t=_frozen(t - t[0]), pose=_frozen(pose), voltages=_frozen(
+    return RobotLog(t=_frozen_array(t - t[0]), pose=_frozen_array(pose), voltages=_frozen(
         None if voltages is None else np.asarray(voltages, dtype=float)),
         target=_frozen(None if target is None else np.asarray(target, dtype=float)),
         source=source, messages=messages, note=note)
@@ -158,6 +163,18 @@ def parse_csv(text: str, source: str = "log.csv") -> RobotLog:
     if not rows:
         raise LogError(f"{source}: empty: a log needs a header row with t, x, y, theta")
     header = [c.strip() for c in rows[0]]
+    u_numbers, targets = _csv_columns(header, source)
+    cols = list(REQUIRED) + [f"u{i}" for i in u_numbers] + targets
+    if len(rows) < 2:
+        raise LogError(f"{source}: no data rows after the header")
+    data = _csv_numbers(rows[1:], header, cols, source)
+    nu = len(u_numbers)
+    return make_log(data[:, 0], data[:, 1:4], data[:, 4:4 + nu] if nu else None,
+                    data[:, 4 + nu:] if targets else None, source=source)
+
+
+def _csv_columns(header: list[str], source: str) -> tuple[list[int], list[str]]:
+    """The header checked: (numbers of the voltage columns u1..uN, target columns)."""
     seen = set()
     for name in header:
         if name in seen:
@@ -175,29 +192,27 @@ def parse_csv(text: str, source: str = "log.csv") -> RobotLog:
     if targets and len(targets) != 3:
         raise LogError(f"{source}: a moving set point needs all of {', '.join(TARGET)} "
                        f"(got {', '.join(targets)})")
+    return u_numbers, targets
+
+
+def _csv_numbers(rows: list[list[str]], header: list[str], cols: list[str],
+                 source: str) -> np.ndarray:
+    """The columns ``cols`` of the data rows as finite numbers in plain ASCII decimal."""
     index = {name: i for i, name in enumerate(header)}
-    cols = list(REQUIRED) + [f"u{i}" for i in u_numbers] + targets
-    if len(rows) < 2:
-        raise LogError(f"{source}: no data rows after the header")
-    data = np.empty((len(rows) - 1, len(cols)))
-    for r, row in enumerate(rows[1:]):
+    data = np.empty((len(rows), len(cols)))
+    for r, row in enumerate(rows):
         if len(row) != len(header):
             raise LogError(f"{source}: row {r + 1} has {len(row)} fields; the header has "
                            f"{len(header)}")
         for c, name in enumerate(cols):
             cell = row[index[name]].strip()
             try:
-                v = float(cell)
-            except ValueError:
+                data[r, c] = parse_float(cell, "cell")
+            except ConfigError as exc:
+                what = "a finite number" if "finite" in str(exc) else "a number"
                 raise LogError(f"{source}: row {r + 1}, column {name}: {cell[:40]!r} is not "
-                               "a number") from None
-            if not math.isfinite(v):
-                raise LogError(f"{source}: row {r + 1}, column {name}: {cell!r} is not a "
-                               "finite number")
-            data[r, c] = v
-    nu = len(u_numbers)
-    return make_log(data[:, 0], data[:, 1:4], data[:, 4:4 + nu] if nu else None,
-                    data[:, 4 + nu:] if targets else None, source=source)
+                               f"{what}") from None
+    return data
 
 
 def read_csv(path: str | Path) -> RobotLog:
@@ -206,20 +221,12 @@ def read_csv(path: str | Path) -> RobotLog:
 
 
 def _read_text(path: Path) -> str:
+    """A log file's text, refused at once if it is no regular file or too large."""
+    data = read_regular_file(path, MAX_LOG_BYTES, LogError)
     try:
-        size = path.stat().st_size
-        if size > MAX_LOG_BYTES:
-            raise LogError(f"{path}: {size / 1e6:.1f} MB is larger than the "
-                           f"{MAX_LOG_BYTES // 1_000_000} MB a log may be")
-        return path.read_bytes().decode("utf-8-sig")
-    except LogError:
-        raise
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise LogError(f"{path}: not a text file (CSV must be UTF-8 text)") from None
-    except OSError as exc:
-        raise LogError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
 def to_csv(log: RobotLog, comments: Iterable[str] = (), decimals: int | None = None) -> str:
@@ -381,7 +388,7 @@ def read_bag(path: str | Path, rate_hz: float, topic: str | None = None,
             wanted = [c for c in reader.connections if c.topic in (pose_topic, voltage_topic)]
             for conn, stamp, raw in reader.messages(connections=wanted):
                 try:
-                    msg = store.deserialize_cdr(raw, conn.msgtype)
+                    msg: Any = store.deserialize_cdr(raw, conn.msgtype)
                     if conn.topic == pose_topic:
                         poses.append((int(stamp), *_pose_of(msg, conn.msgtype)))
                     else:

@@ -96,7 +96,9 @@ class Camera:
         return x + nx, y + ny, th + nt
 
 
-def _run(plant, controller, camera: Camera, samples: int, open_loop_u=None):
+def _run(plant, controller, camera: Any, samples: int, open_loop_u=None):
+    """Run ``samples`` control periods; ``camera`` is a :class:`Camera` or any object
+    with its ``measure(k, poses)`` (the robust rows' batch camera)."""
     poses, vels, meas, us = [], [], [], []
     for k in range(samples):
         poses.append(plant.pose())
@@ -267,10 +269,10 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     if config.plant.traction and model == "exact":
         model = "exact+traction"
         pose_l, u_l = [], []
-        for k in range(B):
-            one = {key: float(v[k]) for key, v in arrays.items()}
-            tk = None if tgt is None else tuple(float(c[k]) for c in tgt)
-            member = member_config(config, phys, k) if phys else config
+        for i in range(B):
+            one = {key: float(v[i]) for key, v in arrays.items()}
+            tk = None if tgt is None else tuple(float(c[i]) for c in tgt)
+            member = member_config(config, phys, i) if phys else config
             # the controller is the config's (it knows the nominal β/α), as in the batch
             poses, _, _, us = _run(TractionPlant(member), PDController(config, gains=one,
                                                                         target=tk),

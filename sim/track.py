@@ -243,7 +243,7 @@ def track(config: Config, path: Path) -> TrackResult:
     n = config.samples + 1
     t = np.arange(n) * T
     ref = path.at(np.append(t, n * T))  # one more: the velocity over the last period
-    r0 = tuple(float(v) for v in ref[0])
+    r0 = (float(ref[0][0]), float(ref[0][1]), float(ref[0][2]))
     run = replace(config, step=replace(config.step, start=r0, target=r0))
     plant = make_plant(run)
     controller = PDController(run, SCALAR, target=r0)
@@ -259,10 +259,10 @@ def track(config: Config, path: Path) -> TrackResult:
         v_ref = None
         if feedforward:
             v_ref = ((rn[0] - rk[0]) / T, (rn[1] - rk[1]) / T, (rn[2] - rk[2]) / T)
-        u = controller.step(z, v_ref)
-        us.append(u)
+        u_k = controller.step(z, v_ref)
+        us.append(u_k)
         if k < n - 1:
-            plant.advance(u)
+            plant.advance(u_k)
     pose = np.array(poses, dtype=float)
     reference = ref[:n]
     u = np.array(us, dtype=float)

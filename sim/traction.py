@@ -350,7 +350,7 @@ class TractionTrace:
         """One line, e.g. ``slip: wheel 1 for 0.12 s, wheel 2 for 0.03 s``."""
         parts = [f"wheel {i + 1} for {s:.2f} s" for i, s in enumerate(self.slip_time) if s > 0]
         line = "slip: " + (", ".join(parts) if parts else "none")
-        if self.tip_time is not None:
+        if self.tip_time is not None and self.tip_wheel is not None:
             line += (f"; TIPS: wheel {self.tip_wheel + 1} load below zero at "
                      f"{self.tip_time:.3f} s (not physical after)")
         return line
