@@ -272,6 +272,28 @@ def _pose_of(msg, msgtype: str) -> tuple[float, float, float]:
     return float(pose.position.x), float(pose.position.y), _yaw(pose.orientation)
 
 
+def _unpack(zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo], root: Path, path: Path) -> None:
+    """Unpack ``infos`` under ``root``: no member outside it, no more than
+    :data:`MAX_UNZIPPED_BYTES` in all, whatever the zip's headers claim."""
+    total = 0
+    for info in infos:
+        target = (root / info.filename).resolve()
+        if root not in target.parents:
+            raise LogError(f"{path}: member {info.filename!r} would unpack outside the "
+                           "folder")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            with zf.open(info) as src, open(target, "wb") as dst:
+                data = src.read(MAX_UNZIPPED_BYTES + 1 - total)
+                total += len(data)
+                if total > MAX_UNZIPPED_BYTES:
+                    raise LogError(f"{path}: unpacks to more than "
+                                   f"{MAX_UNZIPPED_BYTES // 1_000_000} MB")
+                dst.write(data)
+        except (zipfile.BadZipFile, OSError, RuntimeError, EOFError) as exc:
+            raise LogError(f"{path}: cannot unpack {info.filename!r} ({exc})") from None
+
+
 @contextlib.contextmanager
 def _bag_path(path: Path) -> Iterator[Path]:
     """The rosbag2 folder (or storage file) ``path`` names; a zip is unpacked safely."""
@@ -294,23 +316,7 @@ def _bag_path(path: Path) -> Iterator[Path]:
         infos = [i for i in zf.infolist() if not i.is_dir()]
         if sum(i.file_size for i in infos) > MAX_UNZIPPED_BYTES:
             raise LogError(f"{path}: unpacks to more than {MAX_UNZIPPED_BYTES // 1_000_000} MB")
-        total = 0
-        for info in infos:
-            target = (root / info.filename).resolve()
-            if root not in target.parents:
-                raise LogError(f"{path}: member {info.filename!r} would unpack outside the "
-                               "folder")
-            target.parent.mkdir(parents=True, exist_ok=True)
-            try:
-                with zf.open(info) as src, open(target, "wb") as dst:
-                    data = src.read(MAX_UNZIPPED_BYTES + 1 - total)
-                    total += len(data)
-                    if total > MAX_UNZIPPED_BYTES:
-                        raise LogError(f"{path}: unpacks to more than "
-                                       f"{MAX_UNZIPPED_BYTES // 1_000_000} MB")
-                    dst.write(data)
-            except (zipfile.BadZipFile, OSError, RuntimeError, EOFError) as exc:
-                raise LogError(f"{path}: cannot unpack {info.filename!r} ({exc})") from None
+        _unpack(zf, infos, root, path)
         metas = sorted(root.rglob("metadata.yaml"))
         if len(metas) == 1:
             yield metas[0].parent
