@@ -5,6 +5,12 @@ people tuning at once never share a slider, a plot or a result. Callbacks only b
 new :class:`~sim.config.Config` from the panels and hand it to the session's
 :class:`~app.worker.LatestWins`; the worker simulates and pushes the plots, metrics
 and scene in one ``client.atomic()`` update.
+
+Every update of the page, from whichever thread (the worker, the reference worker, the
+tuner, the analysis, viser's callbacks), goes through :meth:`TuningSession.page`: one
+lock, one atomic update. Each request carries a sequence number and a result older
+than what the page already shows (or an error newer than it) is never drawn, so the
+latest change is what stays.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from sim.robotlog import RobotLog
 from sim.simulate import SimResult, simulate
 from sim.track import TrackResult, track
 
+from .panels._widgets import Inputs, install_commit_script
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
 from .panels.frequency import FrequencyPanel
@@ -46,13 +53,27 @@ from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
 from .views.figures import xy_image
 from .views.plots import SECONDS, axis_plot, runout_plot, tracking_error_plot, voltage_plot
 from .views.scene import RobotScene
-from .views.tables import metrics_table, status_line, tracking_table
+from .views.tables import (
+    error_banner,
+    input_message,
+    metrics_table,
+    reference_text,
+    runout_text,
+    status_line,
+    tracking_table,
+)
 from .worker import LatestWins
 
 if TYPE_CHECKING:  # pragma: no cover
     from .offload import Offloader
 
 PLOT_ASPECT = 2.6
+#: Room around each chart [px] (top, right, bottom, left): the top y tick label is
+#: centred on the plot's top edge and would be cut off without it.
+PLOT_PADDING = (14, 10, 0, 4)
+TUNE_PLOT_TITLE = {"x": "x step response (the Response tab's step, live)",
+                   "y": "y step response (the Response tab's step, live)",
+                   "theta": "θ step response (the Response tab's step, live)"}
 
 
 @dataclass(frozen=True)
@@ -85,11 +106,14 @@ class TuningSession:
         self.preset_config = self.library.load(preset)
         self._suspend = 0
         self._seq = 0
+        self._shown_seq = -1  # the request whose result or error the page shows
         self._lock = threading.Lock()
+        self._page_lock = threading.RLock()
         self.current: View | None = None  # last good view on screen
         self.reference: View | None = None
         self.error: str | None = None
         self._reference_label = "pinned"
+        self._reference_label_now = "pinned"
         self.ghosts: list = []
         self.optimal = None  # sim.limit.LimitResult of the current step, once computed
         self.current_path: PathView | None = None
@@ -98,19 +122,22 @@ class TuningSession:
         gui = client.gui
 
         gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        install_commit_script(client)
         gui.add_markdown("**omnituner** · PD tuning of the asymmetric omni robot of "
                          "Safavi et al. (2005)")
+        self.input_note = gui.add_html(input_message(None))
+        self.inputs = Inputs(self._suspended, self._say)
         self.presets = PresetsPanel(gui, self.library, preset, self._load_preset,
                                     self._compare_preset, self.build_config,
                                     self._current_metrics,
                                     lambda name, data: client.send_file_download(
                                         name, data, save_immediately=True))
-        self.controller = ControllerPanel(gui, self.changed)
-        self.robot = RobotPanel(gui, self.changed)
-        self.motor = MotorPanel(gui, self.changed)
+        self.controller = ControllerPanel(gui, self.changed, self.inputs)
+        self.robot = RobotPanel(gui, self.changed, self.inputs)
+        self.motor = MotorPanel(gui, self.changed, self.inputs)
         self.motor.wheel_radius_mm = lambda: float(self.robot.radius.value)
         self.motor.apply.on_click(lambda _e: self._use_catalogue())
-        self.plant = PlantPanel(gui, self.changed)
+        self.plant = PlantPanel(gui, self.changed, self.inputs)
         # after the folders it fills, before Path: the Path upload stays the page's last
         self.robot_log: RobotLog | None = None
         self._identified: dict[str, tuple] = {}  # key -> (handle, label, value)
@@ -120,7 +147,7 @@ class TuningSession:
         for key, handle in self._identifiable_handles().items():
             handle.on_update(lambda _e, key=key: self._unmark_if_changed(key))
         self.path = PathPanel(gui, self.changed)
-        self.step = StepPanel(gui, self.changed)
+        self.step = StepPanel(gui, self.changed, self.inputs)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
         self.envelope = None  # sim.robust.RobustResult over the Uncertainty box, or None
         self.uncertainty = UncertaintyPanel(gui, lambda: self.envelopes.schedule(),
@@ -159,7 +186,7 @@ class TuningSession:
                 p = axis_plot(first, axis)
                 self.axis_plots[axis] = gui.add_uplot(
                     p.data, p.series, title=f"{axis if axis != 'theta' else 'θ'} step response",
-                    scales=SECONDS, aspect=PLOT_ASPECT)
+                    scales=SECONDS, aspect=PLOT_ASPECT, padding=PLOT_PADDING)
             # Path mode: the tracking metrics, the path in the plane, the error in time
             self.track_metrics = gui.add_html("<div id='ot-track'></div>", visible=False)
             self.xy_image = gui.add_image(np.full((260, 320, 3), 255, np.uint8), format="png",
@@ -179,51 +206,59 @@ class TuningSession:
                               *self.axis_plots.values()]
         self._path_widgets = [self.track_metrics, self.xy_image, self.error_plot]
         with self.panel.add_tab("Wheels", viser.Icon.ENGINE):
+            self.tab_errors = [gui.add_html(error_banner(None))]
             p = voltage_plot(first)
             self.voltage_plot = gui.add_uplot(p.data, p.series, title="Wheel voltages U_i [V]",
-                                              scales=SECONDS, aspect=PLOT_ASPECT)
+                                              scales=SECONDS, aspect=PLOT_ASPECT,
+                                              padding=PLOT_PADDING)
             p = runout_plot(first.config.robot)
             self.runout_plot = gui.add_uplot(p.data, p.series,
                                              title="Run-out against roller count [mm]",
-                                             scales=SECONDS, aspect=PLOT_ASPECT)
-            self.runout_note = gui.add_markdown(self._runout_text(first.config))
+                                             scales=SECONDS, aspect=PLOT_ASPECT,
+                                             padding=PLOT_PADDING)
+            self.runout_note = gui.add_markdown(runout_text(first.config))
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+            self.tab_errors.append(gui.add_html(error_banner(None)))
             self.tune = TunePanel(gui, TuneHooks(
                 build_config=self.build_config,
                 current_result=lambda: self.current.result if self.current else None,
                 refresh=self.refresh, set_gains=self.set_gains, apply_gains=self.apply_gains,
-                set_ghosts=self.set_ghosts, lock_kd=self.controller.lock_kd,
+                set_ghosts=self.set_ghosts, lock_kd=self.controller.lock_kd, page=self.page,
                 uncertainty=self.uncertainty.value, offload=self.offload),
                 name=f"tuner-{cid}")
-            for loop in ("position", "heading"):
-                self.controller.kd_handle(loop).on_update(
-                    lambda _e, loop=loop: self.tune.kd_changed(
-                        loop, float(self.controller.kd_handle(loop).value)))
+            axis = self.tune.plot_axis(first.config)
+            p = axis_plot(first, axis)
+            self.tune_plot = gui.add_uplot(p.data, p.series, title=TUNE_PLOT_TITLE[axis],
+                                           scales=SECONDS, aspect=PLOT_ASPECT,
+                                           padding=PLOT_PADDING)
+            self.tune_plot_axis = axis
         with self.panel.add_tab("Map", viser.Icon.GRID_DOTS):
             self.perfmap = PerfMapPanel(gui, self.build_config, self.tune.specs,
                                         self.uncertainty.value, self.set_gains,
-                                        self.client.atomic, self.offload, name=f"map-{cid}",
+                                        self.page, self.offload, name=f"map-{cid}",
                                         span=self._gain_span)
         with self.panel.add_tab("Analysis", viser.Icon.CHART_DOTS):
-            self.analysis = AnalysisPanel(gui, self.build_config, self.client.atomic,
+            self.tab_errors.append(gui.add_html(error_banner(None)))
+            self.analysis = AnalysisPanel(gui, self.build_config, self.page,
                                           self.offload, name=f"analysis-{cid}")
-            self.frequency = FrequencyPanel(gui, self.build_config, self.client.atomic,
+            self.frequency = FrequencyPanel(gui, self.build_config, self.page,
                                             self.offload, name=f"frequency-{cid}")
         gui.main_panel.dock_left()
         gui.main_panel.set_width(400)
         self.panel.dock_right()
         self.panel.set_width(690)
 
-    @staticmethod
-    def _runout_text(config: Config) -> str:
-        from sim.runout import runout_mm
+    @contextlib.contextmanager
+    def page(self) -> Iterator[None]:
+        """The one path for every update of this session's page: one lock (whichever
+        thread calls), one atomic message group."""
+        with self._page_lock, self.client.atomic():
+            yield
 
-        r = config.robot
-        now = runout_mm(r.wheel_radius_mm, r.rollers, r.half_gap_mm)
-        return (f"Run-out at **{r.rollers} rollers**: **{now:.3f} mm** on R = "
-                f"{r.wheel_radius_mm:g} mm, c = {r.half_gap_mm:g} mm. Formula of eqs. (1)-(5), "
-                "flat-chord rollers. The paper went from 12 rollers (≈1 mm) to 22 "
-                "(0.08-0.1 mm); no single R gives both figures.")
+    def _say(self, text: str | None) -> None:
+        """The line under the title: why a typed value was not applied."""
+        with self.page():
+            self.input_note.content = input_message(text)
 
     # -- changes -----------------------------------------------------------------------
     @contextlib.contextmanager
@@ -267,7 +302,7 @@ class TuningSession:
         try:
             config = self.build_config()
         except OmnitunerError as exc:
-            self._show_error(str(exc))
+            self._show_error(str(exc), seq)
             return
         self.worker.submit((seq, config, self.path.value()))
         self.envelopes.schedule()
@@ -314,7 +349,7 @@ class TuningSession:
         try:
             motor = self.motor.from_catalogue()
         except OmnitunerError as exc:
-            self._show_error(str(exc))
+            self._say(str(exc))
             return
         with self._bulk_update():
             self.motor.show(motor)
@@ -325,8 +360,16 @@ class TuningSession:
         elif which == "Replay" and self.current is not None:
             self.scene.replay(self.current.result)
         elif which == "Reset to preset":
+            name = str(self.presets.choice.value)  # what the Preset dropdown shows
+            try:
+                config = self.library.load(name)
+            except OmnitunerError as exc:
+                self.presets.say(str(exc), error=True)
+                return
+            self.preset_name, self.preset_config = name, config
             with self._bulk_update():
-                self._show_config(self.preset_config)
+                self._show_config(config)
+            self.presets.say(f"Reset to {name}.")
 
     def _target_dropped(self, x: float, y: float, theta: float) -> None:
         with self._bulk_update():
@@ -395,20 +438,23 @@ class TuningSession:
         with self._bulk_update():
             for loop, (kp, kd) in gains.items():
                 kp_h, kd_h = (c.kp, c.kd) if loop == "position" else (c.kp_h, c.kd_h)
-                kp_h.value = round(float(kp), 2)  # the sliders' precision
-                kd_h.value = round(float(kd), 3)
+                kp_h.value = float(kp)  # the tuner's gains lie on the sliders' steps
+                kd_h.value = float(kd)
 
     def set_ghosts(self, ghosts: list) -> None:
-        self.ghosts = list(ghosts)
-        self.refresh()
+        with self.page():
+            self.ghosts = list(ghosts)
+            self.refresh()
 
     def refresh(self) -> None:
-        """Redraw the current result (e.g. after the spec lines or ghosts changed)."""
-        if self.path.path_mode:
-            if self.current_path is not None:
-                self._render_path(self.current_path)
-        elif self.current is not None:
-            self._render(self.current, rerun_side=False)
+        """Redraw the current result (e.g. after the spec lines or ghosts changed); the
+        result is read under the page lock, so a newer one is never overdrawn."""
+        with self.page():
+            if self.path.path_mode:
+                if self.current_path is not None:
+                    self._render_path(self.current_path)
+            elif self.current is not None:
+                self._render(self.current, rerun_side=False)
 
     def _limit_arrived(self, result) -> None:
         """The time-optimal move of the current step (or None while it is recomputed)."""
@@ -431,27 +477,21 @@ class TuningSession:
         return {a: m.to_dict() for a, m in self.current.result.metrics.items()}
 
     def _deliver_reference(self, request, view: View) -> None:
-        self.reference = view
-        self.compare_note.content = self._reference_text(view, self._reference_label)
-        if self.current is not None:
-            self._render(self.current)
-
-    @staticmethod
-    def _reference_text(view: View, label: str) -> str:
-        c = view.config.controller
-        return (f"Reference ({label}): position Kp {c.position.kp:g}, Kd {c.position.kd:g}; "
-                f"heading Kp {c.heading.kp:g}, Kd {c.heading.kd:g}; {c.mapping}; plant "
-                f"{view.config.plant.model}. Grey dashed traces; (±) in the table.")
+        with self.page():
+            self.reference = replace(view, seq=0)
+            self._reference_label_now = self._reference_label
+            if self.current is not None:
+                self._render(self.current, rerun_side=False)
 
     def _compare(self, which: str) -> None:
-        if which == "Pin current" and self.current is not None:
-            self.reference = self.current
-            self.compare_note.content = self._reference_text(self.current, "pinned")
-        elif which == "Clear":
-            self.reference = None
-            self.compare_note.content = "No reference pinned."
-        if self.current is not None:
-            self._render(self.current)
+        with self.page():
+            if which == "Pin current" and self.current is not None:
+                self.reference = self.current
+                self._reference_label_now = "pinned"
+            elif which == "Clear":
+                self.reference = None
+            if self.current is not None:
+                self._render(self.current, rerun_side=False)
 
     # -- worker side -------------------------------------------------------------------
     def _compute(self, request: tuple) -> View | PathView:
@@ -465,16 +505,20 @@ class TuningSession:
                         xy=xy_image(run.reference, run.pose), seq=seq)
 
     def _deliver(self, request, view: View | PathView) -> None:
-        self.error = None
-        # a result of the other mode (the mode changed while it ran) is kept, not drawn
-        if isinstance(view, PathView):
-            self.current_path = view
-            if self.path.path_mode:
-                self._render_path(view)
-            return
-        self.current = view
-        if not self.path.path_mode:
-            self._render(view)
+        with self.page():
+            if view.seq <= self._shown_seq:  # a newer change is already on the page
+                return
+            self._shown_seq = view.seq
+            self.error = None
+            # a result of the other mode (the mode changed while it ran) is kept, not drawn
+            if isinstance(view, PathView):
+                self.current_path = view
+                if self.path.path_mode:
+                    self._render_path(view)
+                return
+            self.current = view
+            if not self.path.path_mode:
+                self._render(view)
 
     def _show_mode(self, path_mode: bool) -> None:
         if path_mode == self._mode_shown:
@@ -486,19 +530,21 @@ class TuningSession:
             h.visible = path_mode
 
     def _render_path(self, view: PathView) -> None:
-        if self.closed:
-            return
-        run = view.track
-        with self.client.atomic():
+        with self.page():
+            if self.closed:
+                return
+            run = view.track
             self._show_mode(True)
             self.status.content = self._path_status(view)
+            for handle in self.tab_errors:
+                handle.content = error_banner(self.error)
             self.track_metrics.content = tracking_table(run, view.path_name)
             self.xy_image.image = view.xy
             _update_plot(self.error_plot, tracking_error_plot(run.t, run.distance,
                                                               run.heading_error))
             self.scene.show_path(run, view.config)
-        self.analysis.schedule()
-        self.frequency.schedule()
+            self.analysis.schedule()
+            self.frequency.schedule()
 
     def _path_status(self, view: PathView) -> str:
         c = view.config
@@ -512,48 +558,67 @@ class TuningSession:
     def _failed(self, request, exc: BaseException) -> None:
         msg = str(exc) if isinstance(exc, OmnitunerError) else \
             f"simulation failed: {exc.__class__.__name__}: {exc}"
-        self._show_error(msg)
+        self._show_error(msg, request[0])
 
-    def _show_error(self, message: str) -> None:
-        self.error = message
-        result = self.current.result if self.current is not None else None
-        self.status.content = status_line(result, message)
+    def _show_error(self, message: str, seq: int) -> None:
+        """The settings of request ``seq`` are invalid: every tab says so."""
+        with self.page():
+            if seq < self._shown_seq or self.closed:
+                return
+            self._shown_seq = seq
+            self.error = message
+            result = self.current.result if self.current is not None else None
+            self.status.content = status_line(result, message)
+            for handle in self.tab_errors:
+                handle.content = error_banner(message)
+            self.analysis.invalid(message)
 
     def _render(self, view: View, rerun_side: bool = True) -> None:
-        if self.closed or self.path.path_mode:  # gone, or showing a path
-            return
-        result = view.result
-        ref = self.reference.result if self.reference is not None else None
-        ghosts = tuple(self.ghosts)
-        env = self.envelope
-        optimal = self.optimal
-        with self.client.atomic():
+        with self.page():
+            if self.closed or self.path.path_mode:  # gone, or showing a path
+                return
+            result = view.result
+            ref = self.reference.result if self.reference is not None else None
+            ghosts = tuple(self.ghosts)
+            env = self.envelope
+            optimal = self.optimal
             self._show_mode(False)
             self.status.content = status_line(result, self.error)
+            for handle in self.tab_errors:
+                handle.content = error_banner(self.error)
             self.metrics.content = metrics_table(result, ref,
                                                  env.worst if env is not None else None)
+            self.compare_note.content = (
+                "No reference pinned." if self.reference is None else
+                reference_text(self.reference.config, result.config, self._reference_label_now))
+            specs = self.tune.specs_or_none()
             # uPlot rebuilds a chart whose series change: only send series when they do
             for axis, handle in self.axis_plots.items():
-                spec = self.tune.spec_lines(result.config, axis)
                 log = self.robot_log
                 logged = None if log is None else (
                     log.t, log.pose[:, ("x", "y", "theta").index(axis)])
-                _update_plot(handle, axis_plot(result, axis, ref, spec, ghosts,
+                _update_plot(handle, axis_plot(result, axis, ref, specs, ghosts,
                                                env.envelope[axis] if env is not None else None,
                                                optimal, logged))
+            axis = self.tune.plot_axis(result.config)
+            if axis != self.tune_plot_axis:
+                self.tune_plot_axis = axis
+                self.tune_plot.title = TUNE_PLOT_TITLE[axis]
+            _update_plot(self.tune_plot, axis_plot(result, axis, ref, specs, ghosts))
             _update_plot(self.voltage_plot, voltage_plot(result))
             _update_plot(self.runout_plot, runout_plot(result.config.robot))
-            self.runout_note.content = self._runout_text(result.config)
+            self.runout_note.content = runout_text(result.config)
             self.robot.show_floor(result.config)
             self.scene.show(result, ref)
-        if rerun_side:
-            self.limit.update(result.config, settle_time(result))
-            self.tune.on_result(result)
-            self.analysis.schedule()
-            self.frequency.schedule()
+            if rerun_side:
+                self.limit.update(result.config, settle_time(result))
+                self.tune.on_result(result)
+                self.analysis.schedule()
+                self.frequency.schedule()
 
     def close(self) -> None:
-        self.closed = True
+        with self._page_lock:
+            self.closed = True
         self.worker.close()
         self.ref_worker.close()
         self.tune.close()

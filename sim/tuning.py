@@ -236,6 +236,15 @@ def evaluate(config: Config, loop: str, kp, kd, sampled: Sampled | None = None
 # --- the procedure -------------------------------------------------------------------
 
 
+def _on_steps(values: np.ndarray, step: float, lo: float, hi: float) -> np.ndarray:
+    """``values`` rounded to the slider grid of ``step`` inside [lo, hi], each once, in
+    order: every gain the tuner tries is one the page's sliders can show exactly."""
+    snapped = np.clip(np.round(np.asarray(values) / step) * step, lo, hi)
+    snapped = np.round(snapped, 9)
+    _, first = np.unique(snapped, return_index=True)
+    return snapped[np.sort(first)]
+
+
 def _runaway(specs: Specs) -> float:
     """An overshoot past which raising Kp further is pointless [%]."""
     return max(4.0 * specs.overshoot_pct, 60.0)
@@ -247,82 +256,121 @@ def ladder_range(loop: str) -> tuple[float, float, float]:
     return max(KP_START[loop], kp_range.lo), kp_range.hi, kd_range.hi
 
 
+@dataclass
+class _Search:
+    """The state of one loop's search: the gains reached, the best trial, the log."""
+
+    cfg: Config
+    loop: str
+    specs: Specs
+    trials: list[Trial]
+    sampled: Sampled | None
+    kp: float
+    kd: float = 0.0  # the paper's start: derivative action removed
+    best: tuple[float, float, float] | None = None  # (violation, kp, kd)
+
+    def log(self, phase: str, rnd: int, kp: float, kd: float, m: dict[str, Any]) -> None:
+        self.trials.append(Trial(self.loop, phase, rnd, kp, kd, m))
+        v = self.specs.violation(m)
+        if self.best is None or v < self.best[0]:
+            self.best = (v, kp, kd)
+
+
+def _kp_phase(s: _Search, rnd: int) -> tuple[bool, str]:
+    """Raise Kp (Kd fixed) until the rise-time target is met. (go on, note)."""
+    kp_range, _ = gain_limits(s.loop)
+    lo, hi, _ = ladder_range(s.loop)
+    ladder = _on_steps(np.geomspace(max(s.kp, lo), hi, RUNGS), kp_range.step, lo, hi)
+    if rnd > 1:
+        ladder = ladder[ladder > s.kp]
+    if len(ladder) == 0:
+        return False, f"{s.loop}: Kp is at the top of its range ({hi:g} {kp_range.unit})"
+    results = evaluate(s.cfg, s.loop, ladder, s.kd, s.sampled)
+    chosen = s.kp if rnd > 1 else None
+    chosen_m: dict[str, Any] | None = None
+    for g, m in zip(ladder, results, strict=True):
+        s.log("kp", rnd, float(g), s.kd, m)
+        if not m["stable"] or (m["overshoot_pct"] or 0) > _runaway(s.specs):
+            break  # stop before instability or a runaway overshoot
+        chosen, chosen_m = float(g), m
+        if m["rise_time"] is not None and m["rise_time"] <= s.specs.rise_time:
+            break
+    if chosen is None:
+        return False, f"{s.loop}: even Kp = {ladder[0]:.3g} is unstable or overshoots wildly"
+    s.kp = chosen
+    # the Kp step alone met every spec: nothing left to damp
+    return not (chosen_m is not None and s.specs.violation(chosen_m) == 0.0), ""
+
+
+def _kd_phase(s: _Search, rnd: int) -> str:
+    """Raise Kd (Kp fixed) until the overshoot is under the ceiling; a note if stuck."""
+    _, kd_range = gain_limits(s.loop)
+    kd_hi = kd_range.hi
+    kds = _on_steps(np.linspace(s.kd, kd_hi, RUNGS + 1)[1:], kd_range.step, kd_range.lo,
+                    kd_hi)
+    kds = kds[kds > s.kd]
+    if len(kds) == 0:
+        return f"{s.loop}: Kd is at the top of its range ({kd_hi:g} {kd_range.unit})"
+    results = evaluate(s.cfg, s.loop, np.full(len(kds), s.kp), kds, s.sampled)
+    sp = s.specs
+    for g, m in zip(kds, results, strict=True):
+        s.log("kd", rnd, s.kp, float(g), m)
+        if not m["stable"]:
+            break
+        s.kd = float(g)
+        done = m["overshoot_pct"] is not None and m["overshoot_pct"] <= sp.overshoot_pct
+        settled = sp.settling_time is None or (
+            m["settling_time"] is not None and m["settling_time"] <= sp.settling_time)
+        if done and settled:
+            break
+    return ""
+
+
+def _limits_note(s: _Search) -> str:
+    """Where the search ran into the top of a gain range (the answer may lie beyond)."""
+    kp_range, kd_range = gain_limits(s.loop)
+    _, hi, kd_hi = ladder_range(s.loop)
+    mine = [t for t in s.trials if t.loop == s.loop]
+    tops = [f"Kp {hi:g} {kp_range.unit}" for t in mine if t.kp >= hi]
+    tops += [f"Kd {kd_hi:g} {kd_range.unit}" for t in mine if t.kd >= kd_hi]
+    if not tops:
+        return ""
+    return (f"; the search reached the top of the allowed range "
+            f"({', '.join(dict.fromkeys(tops))}): the answer may lie outside it")
+
+
 def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
                progress: Callable[[str, int, str], None] | None = None,
                sampled: Sampled | None = None) -> tuple[float, float, bool, str]:
-    cfg = loop_config(config, loop)
-    kp_range, kd_range = gain_limits(loop)
-    lo, hi, kd_hi = ladder_range(loop)
-    kp, kd = lo, 0.0  # the paper's start: derivative action removed
-    best: tuple[float, float, float] | None = None  # (violation, kp, kd)
+    s = _Search(loop_config(config, loop), loop, specs, trials, sampled,
+                kp=ladder_range(loop)[0])
     last_violation = math.inf
     note = ""
     for rnd in range(1, MAX_ROUNDS + 1):
-        # Kp phase: raise Kp (Kd fixed) until the rise-time target is met
-        ladder = np.geomspace(max(kp, lo), hi, RUNGS)
-        if rnd > 1:
-            ladder = ladder[1:]
-        results = evaluate(cfg, loop, ladder, kd, sampled)
-        chosen = kp if rnd > 1 else None
-        chosen_m: dict[str, Any] | None = None
-        for g, m in zip(ladder, results, strict=True):
-            trials.append(Trial(loop, "kp", rnd, float(g), kd, m))
-            v = specs.violation(m)
-            if best is None or v < best[0]:
-                best = (v, float(g), kd)
-            if not m["stable"] or (m["overshoot_pct"] or 0) > _runaway(specs):
-                break  # stop before instability or a runaway overshoot
-            chosen, chosen_m = float(g), m
-            if m["rise_time"] is not None and m["rise_time"] <= specs.rise_time:
-                break
-        if chosen is None:
-            note = f"{loop}: even Kp = {ladder[0]:.3g} is unstable or overshoots wildly"
+        go_on, note = _kp_phase(s, rnd)
+        if note:
             break
-        kp = chosen
         if progress is not None:
             progress(loop, rnd, "kp")
-        if chosen_m is not None and specs.violation(chosen_m) == 0.0:
-            break  # the Kp step alone met every spec: nothing left to damp
-        # Kd phase: raise Kd (Kp fixed) until the overshoot is under the ceiling
-        if kd >= kd_hi:
-            note = f"{loop}: Kd is at the top of its range ({kd_hi:g} {kd_range.unit})"
+        if not go_on:
             break
-        kds = np.linspace(kd, kd_hi, RUNGS + 1)[1:]
-        results = evaluate(cfg, loop, np.full(len(kds), kp), kds, sampled)
-        for g, m in zip(kds, results, strict=True):
-            trials.append(Trial(loop, "kd", rnd, kp, float(g), m))
-            v = specs.violation(m)
-            if best is None or v < best[0]:
-                best = (v, kp, float(g))
-            if not m["stable"]:
-                break
-            kd = float(g)
-            done = m["overshoot_pct"] is not None and m["overshoot_pct"] <= specs.overshoot_pct
-            settled = specs.settling_time is None or (
-                m["settling_time"] is not None and m["settling_time"] <= specs.settling_time)
-            if done and settled:
-                break
+        note = _kd_phase(s, rnd)
+        if note:
+            break
         if progress is not None:
             progress(loop, rnd, "kd")
-        if best is not None and best[0] == 0.0:
+        assert s.best is not None
+        if s.best[0] == 0.0:
             break
-        if best is None or best[0] >= last_violation - 1e-3:  # no progress this round
+        if s.best[0] >= last_violation - 1e-3:  # no progress this round
             note = f"{loop}: round {rnd} made no progress"
             break
-        last_violation = best[0]
-    assert best is not None
-    met = best[0] == 0.0
-    if not met and not note:
-        note = f"{loop}: specs not met after {MAX_ROUNDS} rounds"
+        last_violation = s.best[0]
+    assert s.best is not None
+    met = s.best[0] == 0.0
     if not met:
-        tops = [f"Kp {hi:g} {kp_range.unit}" for t in trials if t.loop == loop and t.kp >= hi]
-        tops += [f"Kd {kd_hi:g} {kd_range.unit}" for t in trials
-                 if t.loop == loop and t.kd >= kd_hi]
-        if tops:
-            reached = ", ".join(dict.fromkeys(tops))
-            note += (f"; the search reached the top of the allowed range ({reached}): "
-                     "the answer may lie outside it")
-    return best[1], best[2], met, note
+        note = (note or f"{loop}: specs not met after {MAX_ROUNDS} rounds") + _limits_note(s)
+    return s.best[1], s.best[2], met, note
 
 
 def tune(config: Config, specs: Specs, loop: str = "both",

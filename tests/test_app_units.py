@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from app.views.scene import quat_yaw, yaw_quat
 from app.views.tables import metrics_table, status_line
 from app.worker import LatestWins
 from sim import simulate
-from sim.tuning import Ghost
+from sim.tuning import Ghost, Specs
 from tests.helpers import cfg
 
 
@@ -70,10 +71,11 @@ def test_plot_series_hold_no_nan_where_shown():
     ref = simulate(cfg("plant.model=exact", "step.duration=1.5"))
     for axis in ("x", "y", "theta"):
         j = ("x", "y", "theta").index(axis)
-        p = axis_plot(r, axis, ref, spec=(0.45, 0.55), ghosts=(Ghost("trial", ref.t, ref.pose),),
+        p = axis_plot(r, axis, ref, specs=Specs(0.4, 10.0),
+                      ghosts=(Ghost("trial", ref.t, ref.pose),),
                       logged=(ref.t, ref.measured[:, j]))
         _finite_shown(p)
-        assert len(p.data) == len(p.series) == 8 + 4  # 4 envelope edges, hidden here
+        assert len(p.data) == len(p.series) == 10 + 4  # 4 envelope edges, hidden here
         assert p.bands == ()
     _finite_shown(voltage_plot(r))
 
@@ -81,16 +83,16 @@ def test_plot_series_hold_no_nan_where_shown():
 def test_the_heading_set_point_is_the_one_the_controller_reaches():
     r = simulate(cfg("plant.model=exact", "step.start=0,0,-3", "step.target=0,0,3"))
     p = axis_plot(r, "theta")
-    assert p.data[2][0] == pytest.approx(3 - 2 * math.pi)
+    assert p.data[2][0] == pytest.approx(math.degrees(3 - 2 * math.pi))  # shown in degrees
 
 
 def test_runout_marker_sits_at_the_current_roller_count():
     robot = cfg("robot.rollers=12").robot
     p = runout_plot(robot)
     n = p.data[0]
-    (i,) = p.series[2]["points"]["filter"]
+    (i,) = p.series[3]["points"]["filter"]
     assert n[i] == 12
-    assert {int(n[j]) for j in p.series[3]["points"]["filter"]} == {12, 22}
+    assert {int(n[j]) for j in p.series[4]["points"]["filter"]} == {12, 22}
     assert p.data[1][i] == pytest.approx(0.569, abs=5e-4)
     # a wide gap removes the counts that leave no roller, instead of NaN
     wide = runout_plot(cfg("robot.half_gap_mm=4", "robot.rollers=12").robot)
@@ -167,3 +169,144 @@ def test_the_performance_map_view_offers_the_cells_that_meet_the_specs():
     assert cells[:len(meeting)] == meeting  # the cells that meet come first, fastest first
     rises = [pm.rise_time[c] for c in meeting]
     assert rises == sorted(rises)
+
+
+# --- issue 9: what the page shows must be right ---------------------------------------
+
+
+def test_response_plots_mark_rise_and_settling_and_draw_the_spec_band_in_any_mode():
+    """Markers at the 90 % crossing and at the settling time; the band at the 90 % level
+    and the overshoot ceiling of the specs, whether or not the guided mode runs."""
+    r = simulate(cfg("plant.model=exact", "step.target=0.4,0,0"))
+    p = axis_plot(r, "x", specs=Specs(0.4, 12.0))
+    labels = [s["label"] for s in p.series]
+    t, x = r.t, r.pose[:, 0]
+    (ri,) = p.series[labels.index("rise ends (90 %)")]["points"]["filter"]
+    assert x[ri] >= 0.9 * 0.4 and x[ri - 1] < 0.9 * 0.4  # the first sample past 90 %
+    (si,) = p.series[labels.index("settled (2 %)")]["points"]["filter"]
+    assert t[si] == pytest.approx(r.metrics["x"].settling_time)
+    lo = p.data[labels.index("spec: 90 % level")]
+    hi = p.data[labels.index("spec: overshoot ceiling")]
+    assert lo[0] == pytest.approx(0.36) and hi[0] == pytest.approx(0.4 * 1.12)
+    assert p.series[labels.index("spec: overshoot ceiling")]["show"] is True
+    # an axis without a step has neither markers nor band
+    py = axis_plot(r, "y", specs=Specs(0.4, 12.0))
+    assert py.series[labels.index("rise ends (90 %)")]["points"]["filter"] == ()
+    assert py.series[labels.index("spec: overshoot ceiling")]["show"] is False
+
+
+def test_heading_is_shown_in_degrees():
+    r = simulate(cfg("plant.model=exact"))
+    p = axis_plot(r, "theta")
+    assert p.series[1]["label"] == "θ [°]"
+    np.testing.assert_allclose(p.data[1], np.degrees(r.pose[:, 2]))
+    html = metrics_table(r)
+    peak = math.degrees(r.metrics["theta"].peak)
+    assert f'data-metric="theta.peak" data-value="{peak!r}"' in html
+    assert "θ [°]" in html
+
+
+def test_an_invalid_setting_makes_the_status_say_so():
+    from app.views.tables import error_banner
+
+    r = simulate(cfg("plant.model=exact", "step.duration=0.5"))
+    s = status_line(r, "robot.wheel_angles_deg = 0, 0, 0 is singular")
+    assert 'data-stable="invalid"' in s and "settings invalid" in s
+    assert "● stable" not in s and "singular" in s
+    assert "singular" in error_banner("robot.wheel_angles_deg = 0, 0, 0 is singular")
+    assert "display:none" in error_banner(None)
+
+
+def test_the_reference_note_names_every_setting_that_differs():
+    from app.views.tables import reference_text
+
+    now = cfg("robot.wheel_angles_deg=0,120,-120", "controller.position.kp=80")
+    ref = cfg()
+    text = reference_text(ref, now, "pinned")
+    assert "wheels 0/110/-110°" in text and "position Kp 60" in text
+    assert "mapping" not in text  # the same in both
+    ref2 = cfg("step.target=0.5,0.3,1.5707963267948966", "plant.camera_noise_pos=0.002")
+    text = reference_text(ref2, cfg(), "preset x")
+    assert "θ 90°" in text and "camera noise 2 mm" in text
+    assert "the same settings" in reference_text(cfg(), cfg(), "pinned")
+
+
+def test_the_runout_note_shows_the_true_value_and_the_formula():
+    from app.views.tables import runout_text
+
+    text = runout_text(cfg("robot.rollers=30"))
+    assert "**0.0666 mm**" in text and "0.0217 mm" in text and "does not apply" in text
+    text = runout_text(cfg("robot.rollers=12"))
+    assert "**0.569 mm**" in text and "it applies here" in text
+    p = runout_plot(cfg("robot.rollers=30").robot)
+    n = list(p.data[0])
+    assert p.data[1][n.index(30)] == pytest.approx(0.0666, abs=5e-5)  # the curve: true
+    assert p.data[2][n.index(30)] == pytest.approx(0.0217, abs=5e-5)  # the formula beside
+
+
+def test_the_stability_map_has_axes_and_its_kp0_column_is_one_colour():
+    from app.views.images import MARGINAL, framed, polar_labels, stability_image
+    from sim.linear import stability_map
+
+    m = stability_map(cfg("plant.model=exact"), "position", n=30)
+    img = stability_image(m.radius, None, m.kp[-1], m.kd[-1])
+    col = img[:, 0]  # Kp = 0: poles on the unit circle, neither stable nor unstable
+    assert (col == MARGINAL).all()
+    out = framed(img, m.kp[-1], m.kd[-1], "position Kp [V/m]", "position Kd [V s/m]")
+    assert out.shape[0] > img.shape[0] and out.shape[1] > img.shape[1]
+    dark = (out.sum(axis=2) < 200)
+    h, w = img.shape[:2]
+    assert dark[-38:, 52:52 + w].sum() > 50  # tick labels and title under the map
+    assert dark[:, :50].sum() > 50  # and left of it
+    pol = polar_labels(polar_image([(np.arange(24) * 15.0, np.full(24, 5.0),
+                                     (31, 119, 180))], 10.0), 10.0)
+    assert pol.shape[0] > 300 and (pol.sum(axis=2) < 300).sum() > 50
+
+
+def test_the_playback_thread_survives_a_result_switch_and_ends_with_its_session():
+    """The race of issue 9: a frame reads one result, then a shorter one arrives before
+    the pose is drawn. Playback must keep going, and stop only on close()."""
+    import viser
+
+    from app.views.scene import RobotScene
+    from tests.browser.conftest import free_port
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        scene = RobotScene(server.scene, lambda *a: None)
+        long = simulate(cfg("plant.model=exact", "step.duration=3"))
+        short = simulate(cfg("plant.model=exact", "step.duration=0.2",
+                             "step.target=-0.3,0.2,0.5"))
+        original = scene._pose_at
+        switched = threading.Event()
+
+        def forced_switch(*args):
+            k = args[-1]  # the sample the frame computed for the result it read
+            if (threading.current_thread() is scene._player and not switched.is_set()
+                    and k >= len(short.t)):
+                switched.set()
+                scene._result = short  # a newer, shorter result lands mid-frame
+            return original(*args)
+
+        scene._pose_at = forced_switch
+        scene.show(long)
+        scene.replay(long, delay=0.0)
+        assert switched.wait(10)
+        scene._pose_at = original
+        scene.show(short)
+        scene.robot.position = (9.0, 9.0, 0.0)  # only the player can put it back
+        scene.replay(short, delay=0.0)
+        final = tuple(float(v) for v in short.pose[-1][:2])
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            pos = tuple(float(v) for v in scene.robot.position[:2])
+            if pos == pytest.approx(final, abs=1e-9):
+                break
+            time.sleep(0.02)
+        assert scene._player.is_alive()
+        assert tuple(float(v) for v in scene.robot.position[:2]) == pytest.approx(final)
+        scene.close()
+        scene._player.join(5)
+        assert not scene._player.is_alive()
+    finally:
+        server.stop()

@@ -1,12 +1,194 @@
-"""What the panels share: wiring a list of widgets to one change callback."""
+"""What the panels share: number widgets whose ranges and steps come from
+:mod:`sim.limits`, and the one gate every value from the page passes before it counts.
+
+The page sends a number box's value on every keystroke, so typing 100 over 60 would
+arrive as 1, 10, 100. :data:`COMMIT_JS`, run once in each page, holds a typed value
+back until it is complete: Enter, leaving the box, or :data:`TYPING_REST_MS` without
+a keystroke. Sliders (drag, arrow keys) still update at once. On the server,
+:class:`Inputs` accepts a value only when it lies in its range and its widget is not
+locked; otherwise it puts the last accepted value back and says why in one visible
+line. Nothing refused is simulated or logged.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import math
+import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
+
+from sim.limits import LIMITS, Range
+
+#: A typed value counts once the typing has rested this long [ms] (or on Enter / blur).
+TYPING_REST_MS = 1200
+
+#: Runs once in the page (viser's RunJavascriptMessage). Input events of number boxes
+#: are held back from React (so no per-keystroke value is sent) and replayed once on
+#: commit; leaving a box does not reach Mantine, whose blur handler would otherwise
+#: clamp an out-of-range value silently instead of letting the server refuse it.
+COMMIT_JS = """
+(() => {
+  if (window.__otCommit) return;
+  window.__otCommit = true;
+  const REST_MS = __REST_MS__;
+  const pending = new Map();
+  let replaying = false;
+  const isBox = (el) => el instanceof HTMLInputElement && el.type !== "hidden" &&
+      el.closest(".mantine-NumberInput-root") !== null;
+  const commit = (el) => {
+    if (!pending.has(el)) return;
+    clearTimeout(pending.get(el));
+    pending.delete(el);
+    replaying = true;
+    try { el.dispatchEvent(new Event("input", {bubbles: true})); }
+    finally { replaying = false; }
+  };
+  window.addEventListener("input", (e) => {
+    const el = e.target;
+    if (replaying || !isBox(el)) return;
+    e.stopImmediatePropagation();
+    clearTimeout(pending.get(el));
+    pending.set(el, setTimeout(() => commit(el), REST_MS));
+  }, true);
+  window.addEventListener("keydown", (e) => {
+    if (e.key === "Enter" && isBox(e.target)) commit(e.target);
+  }, true);
+  window.addEventListener("focusout", (e) => {
+    if (!isBox(e.target)) return;
+    commit(e.target);
+    e.stopImmediatePropagation();
+  }, true);
+})();
+""".replace("__REST_MS__", str(TYPING_REST_MS))
+
+
+def install_commit_script(client) -> None:
+    """Send :data:`COMMIT_JS` to one page (viser has no public call for this; its own
+    Plotly support uses the same message)."""
+    from viser import _messages
+
+    client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=COMMIT_JS))
 
 
 def hook(handles: list[Any], on_change: Callable[[], None]) -> None:
-    """Call ``on_change`` after any of ``handles`` changes."""
+    """Call ``on_change`` after any of ``handles`` changes (widgets without a range)."""
     for h in handles:
         h.on_update(lambda _event: on_change())
+
+
+@dataclass
+class Field:
+    """One ranged widget: its range in page units and the last value that counted."""
+
+    handle: Any
+    label: str  # as the page names it, e.g. "Position Kp"
+    lo: float
+    hi: float
+    unit: str  # page unit, e.g. "V/m" or "°"
+    committed: float
+    locked: str | None = None  # why the value is held, or None
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}"
+
+
+class Inputs:
+    """The gate of one session's ranged widgets (see the module docstring).
+
+    ``suspended`` is the session's context in which widget changes make no request;
+    ``say`` shows one line on the page (None clears it).
+    """
+
+    def __init__(self, suspended: Callable[[], contextlib.AbstractContextManager],
+                 say: Callable[[str | None], None]) -> None:
+        self._suspended = suspended
+        self._say = say
+        self._fields: dict[int, Field] = {}
+        self._lock = threading.RLock()
+
+    # -- building ----------------------------------------------------------------------
+    @staticmethod
+    def page_range(key: str | Range) -> tuple[float, float, float]:
+        """(lo, hi, step) of a ranged key in the unit the page shows."""
+        r = LIMITS[key] if isinstance(key, str) else key
+        if r.display == 1.0:  # keep integer ranges integers (rollers, latency, substeps)
+            return r.lo, r.hi, r.step
+        return round(r.lo * r.display, 9), round(r.hi * r.display, 9), r.step
+
+    def slider(self, gui, label: str, key: str | Range, initial: float, unit: str,
+               name: str | None = None, **kw) -> Any:
+        """A slider spanning ``key``'s range in :data:`sim.limits.LIMITS`, with its step."""
+        lo, hi, step = self.page_range(key)
+        if isinstance(step, int) and isinstance(lo, int):
+            handle = gui.add_slider(label, min=int(lo), max=int(hi), step=int(step),
+                                    initial_value=int(initial), **kw)
+        else:
+            handle = gui.add_slider(label, min=float(lo), max=float(hi), step=float(step),
+                                    initial_value=float(initial), **kw)
+        self._add(handle, name or label, lo, hi, unit)
+        return handle
+
+    def number(self, gui, label: str, key: str | Range, initial: float, unit: str,
+               name: str | None = None, **kw) -> Any:
+        """A number box with ``key``'s range and step."""
+        lo, hi, step = self.page_range(key)
+        handle = gui.add_number(label, initial, min=lo, max=hi, step=step, **kw)
+        self._add(handle, name or label, lo, hi, unit)
+        return handle
+
+    def ranged(self, handle: Any, name: str, lo: float, hi: float, unit: str) -> Any:
+        """Gate an existing widget with its own range (settings that are not config keys)."""
+        self._add(handle, name, lo, hi, unit)
+        return handle
+
+    def _add(self, handle: Any, name: str, lo: float, hi: float, unit: str) -> None:
+        self._fields[id(handle)] = Field(handle, name, float(lo), float(hi), unit,
+                                         float(handle.value))
+
+    # -- wiring ------------------------------------------------------------------------
+    def watch(self, handles: list[Any], on_change: Callable[[], None]) -> None:
+        """``on_change`` after a change of any of ``handles`` that counts."""
+        for h in handles:
+            h.on_update(lambda event, h=h: self._updated(h, event, on_change))
+
+    def lock(self, handle: Any, reason: str | None) -> None:
+        """Hold ``handle`` at its value (``reason`` shown when typed into), or free it."""
+        with self._lock:
+            f = self._fields[id(handle)]
+            f.locked = reason
+            f.committed = float(handle.value)
+        handle.disabled = reason is not None
+
+    def field(self, handle: Any) -> Field:
+        return self._fields[id(handle)]
+
+    def _updated(self, handle: Any, event: Any, on_change: Callable[[], None]) -> None:
+        f = self._fields.get(id(handle))
+        if f is None:
+            on_change()
+            return
+        if getattr(event, "client", None) is None:  # set by the server: it counts
+            with self._lock:
+                f.committed = float(handle.value)
+            on_change()
+            return
+        with self._lock:
+            v = float(handle.value)
+            unit = f" {f.unit}" if f.unit else ""
+            if f.locked is not None:
+                problem = f"{f.label} is locked at {_fmt(f.committed)}{unit}: {f.locked}"
+            elif not math.isfinite(v) or not f.lo <= v <= f.hi:
+                problem = (f"{f.label} {_fmt(v)}{unit} is outside its range {_fmt(f.lo)} to "
+                           f"{_fmt(f.hi)}{unit}: not applied")
+            else:
+                problem = None
+                f.committed = v
+            if problem is not None:
+                with self._suspended():
+                    handle.value = type(handle.value)(f.committed)
+        self._say(problem)
+        if problem is None:
+            on_change()

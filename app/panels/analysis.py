@@ -9,6 +9,7 @@ it never slows a slider drag.
 from __future__ import annotations
 
 import html
+import math
 import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
@@ -22,7 +23,7 @@ from sim.analysis import AnalysisReport, analysis_report, step_length
 from sim.config import Config
 from sim.errors import OmnitunerError
 
-from ..views.images import polar_image, stability_image
+from ..views.images import framed, polar_image, polar_labels, stability_image
 from ..worker import LatestWins
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -40,7 +41,7 @@ class AnalysisPanel:
                  atomic: Callable[[], AbstractContextManager], offload: Offloader | None = None,
                  name: str = "analysis") -> None:
         self._build_config = build_config
-        self._atomic = atomic  # one page update for the whole report
+        self._atomic = atomic  # the session's one path to the page (lock + atomic)
         self._offload = offload  # app.offload.Offloader, or None to compute in-thread
         self.closed = False
         self._timer: threading.Timer | None = None
@@ -111,6 +112,11 @@ class AnalysisPanel:
             return self._offload.run(analysis_report, config, loop)
         return analysis_report(config, loop)
 
+    def invalid(self, message: str) -> None:
+        """The settings are invalid: no analysis runs until they are valid again."""
+        if self._timer is not None:
+            self._timer.cancel()
+
     def _show(self, request, out: AnalysisReport) -> None:
         if self.closed:
             return
@@ -118,7 +124,9 @@ class AnalysisPanel:
         kp_max, kd_max = out.kp_max, out.kd_max
         g = getattr(config.controller, loop)
         samples = [(s.kp, s.kd, s.stable) for s in out.samples]
-        img = stability_image(out.map.radius, (g.kp, g.kd), kp_max, kd_max, samples)
+        units = ("V/m", "V s/m") if loop == "position" else ("V/rad", "V s/rad")
+        img = framed(stability_image(out.map.radius, (g.kp, g.kd), kp_max, kd_max, samples),
+                     kp_max, kd_max, f"{loop} Kp [{units[0]}]", f"{loop} Kd [{units[1]}]")
         m = a.to_dict()["margins"]
         dominant = [i for i in range(len(a.poles)) if abs(a.poles[i]) > 1e-6][:6]
         pole_rows = "".join(
@@ -132,18 +140,24 @@ class AnalysisPanel:
 
         summary = (
             f'<div id="ot-analysis" data-stable="{str(a.stable).lower()}" '
-            f'style="font-size:0.85em">Linearized at θ = {config.step.target[2]:.3g} rad, '
+            f'style="font-size:0.85em">Linearized at θ = '
+            f"{math.degrees(config.step.target[2]):.3g}°, "
             f"sampled at {config.controller.rate_hz:g} Hz (ZOH): <b>{verdict}</b>, spectral "
-            f"radius {a.spectral_radius:.4f}. Position loop (broken at world-x F): gain "
-            f"margin {num(m['gain_margin_db'], 'dB')}, phase margin "
-            f"{num(m['phase_margin_deg'], '°')} at {num(m['gain_crossover_rad_s'], 'rad/s')}."
+            f"radius {a.spectral_radius:.4f}. Position loop (broken at world-x F, from its "
+            f"frequency response): gain margin "
+            f"<span data-margin='gain_margin_db'>{num(m['gain_margin_db'], 'dB')}</span>, "
+            f"phase margin <span data-margin='phase_margin_deg'>"
+            f"{num(m['phase_margin_deg'], '°')}</span> at "
+            f"{num(m['gain_crossover_rad_s'], 'rad/s')}. Both loops: "
+            + _robot_margins(a.stable, m, config.controller.rate_hz) +
             '<table class="ot-metrics"><thead><tr><th>pole z</th><th>|z|</th><th>ζ</th>'
             f"<th>ωn [rad/s]</th></tr></thead><tbody>{pole_rows}</tbody></table></div>")
         kps, kds = out.kp_sweep, out.kd_sweep
         dirs = out.directions
         r_max = max(float(np.nanmax(d.overshoot_pct)) for d in dirs.values()) * 1.1 or 1.0
-        polar = polar_image([(d.directions_deg, d.overshoot_pct, MAPPING_COLORS[mp])
-                             for mp, d in dirs.items()], r_max)
+        polar = polar_labels(polar_image([(d.directions_deg, d.overshoot_pct,
+                                            MAPPING_COLORS[mp]) for mp, d in dirs.items()],
+                                          r_max), r_max)
         worst = "; ".join(
             f"{mp}: worst {d.directions_deg[d.worst_index]:.0f}° "
             f"({d.overshoot_pct[d.worst_index]:.3g} %), spread {d.spread_pct:.3g} points"
@@ -153,7 +167,8 @@ class AnalysisPanel:
             self.map_image.image = img
             self.map_note.content = (
                 f"{loop} loop: Kp 0–{kp_max:g} to the right, Kd 0–{kd_max:g} upwards; green "
-                "stable (darker = better damped), red unstable; ✚ the current gains. Dots: "
+                "stable (darker = better damped), red unstable, grey marginal (a pole on the "
+                "unit circle: at Kp = 0 nothing holds the position); ✚ the current gains. Dots: "
                 f"the nonlinear simulation's verdict (white stable, black unstable), agreeing "
                 f"with the linear map at **{out.agree}/{len(out.samples)}** sampled gains.")
             _set_sweep(self.kp_plot, kps, "Kp")
@@ -169,14 +184,32 @@ class AnalysisPanel:
                 + worst)
 
     def _failed(self, request, exc: BaseException) -> None:
-        self.summary.content = (f"<div id='ot-analysis' style='color:#a4161a'>analysis "
-                                f"failed: {html.escape(str(exc))}</div>")
+        with self._atomic():
+            self.summary.content = (f"<div id='ot-analysis' style='color:#a4161a'>analysis "
+                                    f"failed: {html.escape(str(exc))}</div>")
 
     def close(self) -> None:
         self.closed = True
         if self._timer is not None:
             self._timer.cancel()
         self.worker.close()
+
+
+def _robot_margins(stable: bool, m: dict, rate_hz: float) -> str:
+    """The motor gain and delay margins in a robot builder's words."""
+    from sim.linear import DELAY_SEARCH_MAX, MOTOR_GAIN_SEARCH_MAX
+
+    if not stable:
+        return "no motor gain or delay margin (unstable as set)."
+    k, d = m["motor_gain_margin"], m["delay_margin_frames"]
+    motor = (f"stable up to <span data-margin='motor_gain_margin'>{k:.3g}</span>× the motor "
+             "gain α (battery voltage, motor spread)" if k is not None else
+             f"stable for any motor gain up to {MOTOR_GAIN_SEARCH_MAX:g}× α")
+    delay = (f"<span data-margin='delay_margin_frames'>{d}</span> more frame"
+             f"{'s' if d != 1 else ''} ({d / rate_hz * 1000:.0f} ms) of camera latency "
+             "tolerated" if d is not None else
+             f"more than {DELAY_SEARCH_MAX} more frames of latency tolerated")
+    return f"{motor}; {delay}."
 
 
 def _set_sweep(handle, s, gain: str) -> None:

@@ -13,26 +13,30 @@ from sim.config import (
     PDGains,
 )
 
-from ._widgets import hook
+from ._widgets import Inputs, hook
+
+KD_LOCK_REASON = "the paper's Kp step runs without derivative action; press Next step to tune Kd"
 
 
 class ControllerPanel:
-    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
+                 inputs: Inputs) -> None:
+        self.inputs = inputs
         with gui.add_folder("Controller"):
-            self.kp = gui.add_slider("Position Kp [V/m]", min=0.0, max=300.0, step=0.01,
-                                     initial_value=60.0)
-            self.kd = gui.add_slider("Position Kd [V·s/m]", min=0.0, max=30.0, step=0.001,
-                                     initial_value=4.0)
-            self.limit = gui.add_slider("Position limit [V]", min=0.5, max=24.0, step=0.1,
-                                        initial_value=10.0)
-            self.kp_h = gui.add_slider("Heading Kp [V/rad]", min=0.0, max=60.0, step=0.01,
-                                       initial_value=6.0)
-            self.kd_h = gui.add_slider("Heading Kd [V·s/rad]", min=0.0, max=5.0, step=0.001,
-                                       initial_value=0.3)
-            self.limit_h = gui.add_slider("Heading limit [V]", min=0.5, max=24.0, step=0.1,
-                                          initial_value=4.0)
-            self.rate = gui.add_slider("Control rate [Hz]", min=5.0, max=200.0, step=1.0,
-                                       initial_value=50.0)
+            self.kp = inputs.slider(gui, "Position Kp [V/m]", "controller.position.kp", 60.0,
+                                    "V/m", "Position Kp")
+            self.kd = inputs.slider(gui, "Position Kd [V·s/m]", "controller.position.kd", 4.0,
+                                    "V·s/m", "Position Kd")
+            self.limit = inputs.slider(gui, "Position limit [V]", "controller.position.limit",
+                                       10.0, "V", "Position limit")
+            self.kp_h = inputs.slider(gui, "Heading Kp [V/rad]", "controller.heading.kp", 6.0,
+                                      "V/rad", "Heading Kp")
+            self.kd_h = inputs.slider(gui, "Heading Kd [V·s/rad]", "controller.heading.kd", 0.3,
+                                      "V·s/rad", "Heading Kd")
+            self.limit_h = inputs.slider(gui, "Heading limit [V]", "controller.heading.limit",
+                                         4.0, "V", "Heading limit")
+            self.rate = inputs.slider(gui, "Control rate [Hz]", "controller.rate_hz", 50.0,
+                                      "Hz", "Control rate")
             self.mapping = gui.add_dropdown("Mapping", MAPPINGS, initial_value="projection",
                                             hint="projection: the paper's W-blocks (eq. 32); "
                                             "decoupled: B⁺[(N/2)F; N L W_θ]; compensated: "
@@ -48,7 +52,8 @@ class ControllerPanel:
                                                 "against the back-EMF (no effect on a step)")
         self.handles = [self.kp, self.kd, self.limit, self.kp_h, self.kd_h, self.limit_h,
                         self.rate, self.mapping, self.derivative, self.feedforward]
-        hook(self.handles, on_change)
+        inputs.watch(self.handles[:7], on_change)
+        hook([self.mapping, self.derivative, self.feedforward], on_change)
 
     def value(self) -> ControllerConfig:
         return ControllerConfig(
@@ -73,5 +78,6 @@ class ControllerPanel:
         return self.kd if loop == "position" else self.kd_h
 
     def lock_kd(self, loop: str, locked: bool) -> None:
-        """Grey out (or free) the Kd slider of ``loop`` (the guided mode's Kp step)."""
-        self.kd_handle(loop).disabled = locked
+        """Hold (or free) the Kd of ``loop`` (the guided mode's Kp step): the slider greys
+        and a value typed into its box is refused with a message."""
+        self.inputs.lock(self.kd_handle(loop), KD_LOCK_REASON if locked else None)

@@ -10,18 +10,18 @@ from sim.config import (
     MotorConfig,
 )
 
-from ._widgets import hook
+from ._widgets import Inputs
 
 G_CM2 = 1e-7  # [kg m^2] per g cm^2
 
 
 class MotorPanel:
-    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
+                 inputs: Inputs) -> None:
         with gui.add_folder("Motor", expand_by_default=False):
-            self.alpha = gui.add_number("α [N/V]", 1.4543, min=0.01, max=100.0, step=0.0001)
-            self.beta = gui.add_number("β [kg/s]", 9.094, min=0.01, max=1000.0, step=0.001)
-            self.u_max = gui.add_slider("Supply [V]", min=3.0, max=48.0, step=0.5,
-                                        initial_value=12.0)
+            self.alpha = inputs.number(gui, "α [N/V]", "motor.alpha", 1.4543, "N/V", "α")
+            self.beta = inputs.number(gui, "β [kg/s]", "motor.beta", 9.094, "kg/s", "β")
+            self.u_max = inputs.slider(gui, "Supply [V]", "motor.u_max", 12.0, "V", "Supply")
             with gui.add_folder("From a catalogue", expand_by_default=False):
                 self.gear = gui.add_number("Gear ratio G", 14.0, min=1.0, max=1000.0, step=0.1)
                 self.kt = gui.add_number("Torque constant [mN·m/A]", 13.4, min=0.1,
@@ -35,7 +35,13 @@ class MotorPanel:
                                             hint="α = G k/(R_a r), β = G² k²/(R_a r²), "
                                             "r the wheel radius")
         self.handles = [self.alpha, self.beta, self.u_max]
-        hook(self.handles, on_change)
+        inputs.watch(self.handles, on_change)
+        for h, name, unit in ((self.gear, "Gear ratio G", ""),
+                              (self.kt, "Torque constant", "mN·m/A"),
+                              (self.ra, "Armature resistance", "Ω"),
+                              (self.rotor, "Rotor inertia", "g·cm²")):
+            inputs.ranged(h, name, h.min, h.max, unit)
+        inputs.watch([self.gear, self.kt, self.ra, self.rotor], lambda: None)
         self.wheel_radius_mm: Callable[[], float] = lambda: 30.0
         self._rim = (14.0, 3.8e-7)  # (gear ratio, rotor inertia [kg m^2]) in use
 

@@ -11,41 +11,46 @@ from sim.config import (
     MODELS,
     PlantConfig,
 )
-from sim.limits import limit
 
-from ._widgets import hook
+from ._widgets import Inputs, hook
+
+SEED_MAX = 2**31 - 1
 
 
 class PlantPanel:
-    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
+                 inputs: Inputs) -> None:
         with gui.add_folder("Plant", expand_by_default=False):
             self.model = gui.add_dropdown("Model", MODELS, initial_value="pymunk",
                                           hint="pymunk: physics engine; exact: first-"
                                           "principles ODE; paper: eq. (23) with the isotropic "
                                           "damping of a symmetric robot")
-            self.substeps = gui.add_slider("pymunk substeps", min=5, max=100, step=1,
-                                           initial_value=20)
-            self.noise = gui.add_slider("Camera noise [mm]", min=0.0, max=10.0, step=0.1,
-                                        initial_value=0.0)
-            self.noise_h = gui.add_slider("Camera heading noise [°]", min=0.0, max=5.0,
-                                          step=0.05, initial_value=0.0)
-            self.latency = gui.add_slider("Camera latency [frames]", min=0, max=10, step=1,
-                                          initial_value=0)
+            self.substeps = inputs.slider(gui, "pymunk substeps", "plant.substeps", 20, "",
+                                          "pymunk substeps")
+            self.noise = inputs.slider(gui, "Camera noise [mm]", "plant.camera_noise_pos", 0.0,
+                                       "mm", "Camera noise")
+            self.noise_h = inputs.slider(gui, "Camera heading noise [°]",
+                                         "plant.camera_noise_heading", 0.0, "°",
+                                         "Camera heading noise")
+            self.latency = inputs.slider(gui, "Camera latency [frames]", "plant.camera_latency",
+                                         0, "frames", "Camera latency")
             self.ripple = gui.add_checkbox("Roller ripple", False,
                                            hint="each wheel rolls on its hub height, which "
                                            "dips between rollers")
-            self.seed = gui.add_number("Noise seed", 0, min=0, max=2**31 - 1, step=1)
+            self.seed = inputs.ranged(gui.add_number("Noise seed", 0, min=0, max=SEED_MAX,
+                                                     step=1), "Noise seed", 0, SEED_MAX, "")
             self.traction = gui.add_checkbox(
                 "Traction (loads, friction, slip)", False,
                 hint="wheel loads from the layout, Coulomb friction mu N along each wheel; "
                 "a wheel that asks for more slips (exact and pymunk)")
-            mu = limit("plant.friction_mu")
-            self.mu = gui.add_number("Friction μ", 0.6, min=mu.lo, max=mu.hi, step=mu.step,
-                                     hint="roller on floor: about 0.6 rubber on carpet, "
-                                     "0.3 on a smooth hall floor")
+            self.mu = inputs.number(gui, "Friction μ", "plant.friction_mu", 0.6, "",
+                                    "Friction μ", hint="roller on floor: about 0.6 rubber on "
+                                    "carpet, 0.3 on a smooth hall floor")
         self.handles = [self.model, self.substeps, self.noise, self.noise_h, self.latency,
                         self.ripple, self.seed, self.traction, self.mu]
-        hook(self.handles, on_change)
+        hook([self.model, self.ripple, self.traction], on_change)
+        inputs.watch([self.substeps, self.noise, self.noise_h, self.latency, self.seed,
+                      self.mu], on_change)
         self._walls = (False, 2.0, 1.5)
 
     def value(self) -> PlantConfig:

@@ -12,10 +12,9 @@ from sim.config import (
     Config,
     RobotConfig,
 )
-from sim.limits import limit
 from sim.traction import GRAVITY, floor_acceleration, wheel_loads
 
-from ._widgets import hook
+from ._widgets import Inputs, hook
 
 #: Angles the wheel sliders beyond the third start at; any prefix is a usable layout.
 EXTRA_WHEEL_ANGLES = (0.0, 110.0, -110.0, 180.0, 55.0, -55.0)
@@ -25,38 +24,40 @@ FLOOR_DIRECTIONS = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 
 
 class RobotPanel:
-    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
+                 inputs: Inputs) -> None:
         with gui.add_folder("Robot"):
             self.count = gui.add_dropdown("Wheels", tuple(str(n) for n in
                                                          range(MIN_WHEELS, MAX_WHEELS + 1)),
                                           initial_value="3")
-            self.angles = [gui.add_slider(f"Wheel {i + 1} angle [°]", min=-180.0, max=180.0,
-                                          step=1.0, initial_value=EXTRA_WHEEL_ANGLES[i],
-                                          visible=i < 3)
+            self.angles = [inputs.slider(gui, f"Wheel {i + 1} angle [°]",
+                                         "robot.wheel_angles_deg", EXTRA_WHEEL_ANGLES[i], "°",
+                                         f"Wheel {i + 1} angle", visible=i < 3)
                            for i in range(MAX_WHEELS)]
-            self.L = gui.add_number("Wheel distance L [m]", 0.07, min=0.02, max=0.5, step=0.001)
-            self.mass = gui.add_number("Mass [kg]", 3.0, min=0.1, max=100.0, step=0.01)
-            self.inertia = gui.add_number("Inertia J [kg·m²]", 0.014, min=0.0005, max=10.0,
-                                          step=0.0005)
-            self.radius = gui.add_slider("Wheel radius [mm]", min=10.0, max=100.0, step=0.5,
-                                         initial_value=30.0)
-            self.rollers = gui.add_slider("Rollers per wheel", min=6, max=40, step=1,
-                                          initial_value=22)
-            self.half_gap = gui.add_slider("Half gap c [mm]", min=0.0, max=5.0, step=0.1,
-                                           initial_value=2.0)
-            h = limit("robot.com_height")
-            self.com_height = gui.add_number("CoM height [mm]", 0.0, min=h.lo * h.display,
-                                             max=h.hi * h.display, step=h.step * h.display,
-                                             hint="centre of mass above the floor: "
-                                             "accelerating shifts load between the wheels "
-                                             "(0 = off)")
+            self.L = inputs.number(gui, "Wheel distance L [m]", "robot.L", 0.07, "m",
+                                   "Wheel distance L")
+            self.mass = inputs.number(gui, "Mass [kg]", "robot.mass", 3.0, "kg", "Mass")
+            self.inertia = inputs.number(gui, "Inertia J [kg·m²]", "robot.inertia", 0.014,
+                                         "kg·m²", "Inertia J")
+            self.radius = inputs.slider(gui, "Wheel radius [mm]", "robot.wheel_radius_mm", 30.0,
+                                        "mm", "Wheel radius")
+            self.rollers = inputs.slider(gui, "Rollers per wheel", "robot.rollers", 22, "",
+                                         "Rollers per wheel")
+            self.half_gap = inputs.slider(gui, "Half gap c [mm]", "robot.half_gap_mm", 2.0, "mm",
+                                          "Half gap c")
+            self.com_height = inputs.number(gui, "CoM height [mm]", "robot.com_height", 0.0,
+                                            "mm", "CoM height",
+                                            hint="centre of mass above the floor: "
+                                            "accelerating shifts load between the wheels "
+                                            "(0 = off)")
             self.floor = gui.add_markdown(self.floor_text(None))
         self.count.on_update(lambda _e: self._show_count())
         self._body_radius = 0.09
         self._wheel_inertia = 1.8e-5
         self.handles = [self.count, *self.angles, self.L, self.mass, self.inertia, self.radius,
                         self.rollers, self.half_gap, self.com_height]
-        hook(self.handles, on_change)
+        hook([self.count], on_change)
+        inputs.watch(self.handles[1:], on_change)
 
     def _show_count(self) -> None:
         n = int(self.count.value)
@@ -76,7 +77,7 @@ class RobotPanel:
     def show(self, r: RobotConfig) -> None:
         self._body_radius = r.body_radius
         for s, a in zip(self.angles, r.wheel_angles_deg, strict=False):
-            s.value = float(max(-180.0, min(180.0, (a + 180.0) % 360.0 - 180.0)))
+            s.value = float(a)
         self.count.value = str(r.n_wheels)
         self._show_count()
         self.L.value, self.mass.value, self.inertia.value = r.L, r.mass, r.inertia

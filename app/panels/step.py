@@ -1,4 +1,8 @@
-"""The Step folder: start, target and duration of the step response."""
+"""The Step folder: start, target and duration of the step response.
+
+Heading is shown and typed in degrees, as people think of it; the config (and every
+JSON file) keeps radians.
+"""
 
 from __future__ import annotations
 
@@ -7,28 +11,26 @@ from collections.abc import Callable
 
 import viser
 
-from sim.config import (
-    StepConfig,
-)
+from sim.config import StepConfig
+from sim.limits import POSE_LIMITS
 
-from ._widgets import hook
+from ._widgets import Inputs
 
 
 class StepPanel:
-    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None]) -> None:
+    def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
+                 inputs: Inputs) -> None:
+        x_range, y_range, th_range = POSE_LIMITS
         with gui.add_folder("Step"):
-            self.x = gui.add_slider("Target x [m]", min=-2.0, max=2.0, step=0.01,
-                                    initial_value=0.5)
-            self.y = gui.add_slider("Target y [m]", min=-2.0, max=2.0, step=0.01,
-                                    initial_value=0.3)
-            self.theta = gui.add_slider("Target θ [°]", min=-180.0, max=180.0, step=1.0,
-                                        initial_value=57.0)
-            self.duration = gui.add_slider("Duration [s]", min=0.5, max=10.0, step=0.1,
-                                           initial_value=3.0)
+            self.x = inputs.slider(gui, "Target x [m]", x_range, 0.5, "m", "Target x")
+            self.y = inputs.slider(gui, "Target y [m]", y_range, 0.3, "m", "Target y")
+            self.theta = inputs.slider(gui, "Target θ [°]", th_range, 57.0, "°", "Target θ")
+            self.duration = inputs.slider(gui, "Duration [s]", "step.duration", 3.0, "s",
+                                          "Duration")
             row = gui.add_button_group("Actions", ("Replay", "Reset to preset"))
         self.actions = row
         self.handles = [self.x, self.y, self.theta, self.duration]
-        hook(self.handles, on_change)
+        inputs.watch(self.handles, on_change)
         self._start = (0.0, 0.0, 0.0)
         self._theta_exact: float | None = None  # radians of a preset, kept exactly
 
@@ -44,15 +46,15 @@ class StepPanel:
     def show(self, s: StepConfig) -> None:
         self._start = s.start
         self._theta_exact = s.target[2]
-        self.x.value = float(max(-2.0, min(2.0, s.target[0])))
-        self.y.value = float(max(-2.0, min(2.0, s.target[1])))
-        deg = math.degrees(s.target[2])
-        self.theta.value = float(max(-180.0, min(180.0, round(deg))))
-        self.duration.value = float(max(0.5, min(10.0, s.duration)))
+        self.x.value = float(s.target[0])
+        self.y.value = float(s.target[1])
+        self.theta.value = float(round(math.degrees(s.target[2])))
+        self.duration.value = float(s.duration)
 
     def set_target(self, x: float, y: float, theta: float) -> None:
         """From the 3D gizmo."""
+        xr, yr, _ = POSE_LIMITS
         self._theta_exact = theta
-        self.x.value = round(max(-2.0, min(2.0, x)), 2)
-        self.y.value = round(max(-2.0, min(2.0, y)), 2)
+        self.x.value = round(max(xr.lo, min(xr.hi, x)), 2)
+        self.y.value = round(max(yr.lo, min(yr.hi, y)), 2)
         self.theta.value = float(round(math.degrees(theta)))

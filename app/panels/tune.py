@@ -11,7 +11,9 @@ through :class:`TuneHooks`.
 from __future__ import annotations
 
 import html
+import math
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -19,11 +21,9 @@ import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
-from sim.metrics import effective_target
 from sim.robust import Box, sample_box
 from sim.simulate import SimResult
 from sim.tuning import (
-    AXES_OF,
     LOOPS,
     Ghost,
     Specs,
@@ -63,7 +63,8 @@ class TuneHooks:
     set_gains: Callable[[str, float | None, float | None], None]  # loop, kp, kd
     apply_gains: Callable[[dict[str, tuple[float, float]]], None]  # loop -> (kp, kd)
     set_ghosts: Callable[[list[Ghost]], None]
-    lock_kd: Callable[[str, bool], None]  # grey out (or free) a loop's Kd slider
+    lock_kd: Callable[[str, bool], None]  # hold (or free) a loop's Kd at its value
+    page: Callable[[], AbstractContextManager]  # the session's one path to the page
     #: the Uncertainty box (box, samples, seed) for the "robust" switch, None when empty
     uncertainty: Callable[[Config], tuple[Box, int, int] | None] = lambda _config: None
     #: app.offload.Offloader: robust tuning runs there, out of the server's process
@@ -80,8 +81,8 @@ class TunePanel:
         with gui.add_folder("Specs"):
             self.rise = gui.add_number("Rise time target [s]", 0.4, min=0.02, max=5.0,
                                        step=0.01)
-            self.over = gui.add_number("Overshoot ceiling [%]", 10.0, min=0.1, max=100.0,
-                                       step=0.1)
+            self.over = gui.add_number("Overshoot ceiling [%]", 10.0, min=0.0, max=100.0,
+                                       step=0.1, hint="0: no overshoot at all")
             self.settle = gui.add_number("Settling target [s] (0: none)", 0.0, min=0.0,
                                          max=20.0, step=0.05)
             self.loop = gui.add_dropdown("Loop", ("position", "heading", "both"),
@@ -101,24 +102,17 @@ class TunePanel:
             self.a_status = gui.add_html("")
             self.a_choice = gui.add_button_group("Result", ("Accept", "Discard"),
                                                  visible=False)
+            self.a_what = gui.add_html("")
             self.a_table = gui.add_html("")
         self.rise.on_update(lambda _e: self._specs_changed())
         self.over.on_update(lambda _e: self._specs_changed())
         self.settle.on_update(lambda _e: self._specs_changed())
         self.g_buttons.on_click(lambda e: self._guide_action(e.target.value))
+        self.loop.on_update(lambda _e: self.s.refresh())
         self.a_run.on_click(lambda _e: self._run_auto())
         self.a_choice.on_click(lambda e: self._auto_choice(e.target.value))
         self.worker = LatestWins(self._tune, self._tuned, self._tune_failed, name=name)
         self.locked: str | None = None  # the loop whose Kd is held at 0
-
-    def kd_changed(self, loop: str, value: float) -> None:
-        """A loop's Kd changed on the page. The slider is disabled while locked, but its
-        number box is not: hold the lock there too."""
-        if self.locked == loop and value != 0.0:
-            self.log.append("Kd stays at 0 during the Kp step (the paper's procedure): press "
-                            "Next step to tune Kd.")
-            self._last = None  # the held Kd is no change to report
-            self.s.set_gains(loop, None, 0.0)
 
     # -- specs and spec lines ------------------------------------------------------------
     def specs(self) -> Specs:
@@ -126,20 +120,21 @@ class TunePanel:
         return Specs(float(self.rise.value), float(self.over.value),
                      settle if settle > 0 else None)
 
-    def spec_lines(self, config: Config, axis: str) -> tuple[float, float] | None:
-        """(90 % rise level, overshoot ceiling) for an axis of the guided loop."""
-        if self.guide is None or axis not in AXES_OF[self.guide.loop]:
-            return None
-        j = ("x", "y", "theta").index(axis)
-        y0 = config.step.start[j]
-        r = effective_target(axis, y0, config.step.target[j])
-        if abs(r - y0) < 1e-9:
-            return None
+    def specs_or_none(self) -> Specs | None:
+        """The specs, or None while they are invalid (no spec band then)."""
         try:
-            ceiling = self.specs().overshoot_pct
+            return self.specs()
         except OmnitunerError:
             return None
-        return (y0 + 0.9 * (r - y0), r + ceiling / 100.0 * (r - y0))
+
+    def plot_axis(self, config: Config) -> str:
+        """The axis the Tune tab's live plot shows: the chosen loop's (x or y, whichever
+        moves more, for the position loop; θ for the heading loop)."""
+        loop = self.guide.loop if self.guide is not None else str(self.loop.value)
+        if loop == "heading":
+            return "theta"
+        s, t = config.step.start, config.step.target
+        return "x" if abs(t[0] - s[0]) >= abs(t[1] - s[1]) else "y"
 
     def _specs_changed(self) -> None:
         if self.s.current_result() is not None:
@@ -158,6 +153,10 @@ class TunePanel:
             self.s.lock_kd(loop, False)
 
     def _guide_action(self, which: str) -> None:
+        with self.s.page():
+            self._guide_step(which)
+
+    def _guide_step(self, which: str) -> None:
         g = self.guide
         if which == "Start":
             loop = str(self.loop.value)
@@ -203,6 +202,10 @@ class TunePanel:
 
     def on_result(self, result: SimResult) -> None:
         """Called with every new result: the guided mode's report and instruction."""
+        with self.s.page():
+            self._report(result)
+
+    def _report(self, result: SimResult) -> None:
         g = self.guide
         if g is None:
             return
@@ -247,11 +250,17 @@ class TunePanel:
                                   "raise Kp again.") if met else "Raise Kd."))
         if saturating:
             text += (f" Note: Kp·e = {gains.kp * d:.3g} V saturates the {gains.limit:g} V "
-                     "limiter at the start; Table 1 describes steps that stay linear.")
+                     "limiter at the start, which pins the rise time (raising Kp no longer "
+                     "shortens it); the overshoot still changes with Kp. On a smaller step "
+                     "the loop stays linear and Table 1's trends show plainly.")
         self.g_status.content = self._status_html(text, met)
 
     # -- automatic ---------------------------------------------------------------------
     def _run_auto(self) -> None:
+        with self.s.page():
+            self._start_auto()
+
+    def _start_auto(self) -> None:
         sampled = None
         try:
             config, specs = self.s.build_config(), self.specs()
@@ -277,7 +286,8 @@ class TunePanel:
         config, specs, loop, sampled = request
 
         def progress(frac: float, text: str) -> None:
-            self.a_progress.value = round(100.0 * frac, 1)
+            with self.s.page():
+                self.a_progress.value = round(100.0 * frac, 1)
 
         if sampled is not None and self.s.offload is not None:
             # many samples per trial: out of the server's process (no progress across it)
@@ -287,8 +297,14 @@ class TunePanel:
         return result, ghost_trials(config, result)
 
     def _tuned(self, request, out) -> None:
+        with self.s.page():
+            self._show_tuned(request, out)
+
+    def _show_tuned(self, request, out) -> None:
+        config = request[0]
         result, ghosts = out
         self.proposal = result
+        self.a_what.content = trials_description(config, result)
         self.a_progress.value = 100.0
         self.a_progress.animated = False
         lines = [f"{loop}: Kp {kp:.4g}, Kd {kd:.4g} "
@@ -304,10 +320,15 @@ class TunePanel:
         self.s.set_ghosts(ghosts)
 
     def _tune_failed(self, request, exc: BaseException) -> None:
-        self.a_progress.animated = False
-        self.a_status.content = self._status_html(f"tuning failed: {exc}", False)
+        with self.s.page():
+            self.a_progress.animated = False
+            self.a_status.content = self._status_html(f"tuning failed: {exc}", False)
 
     def _auto_choice(self, which: str) -> None:
+        with self.s.page():
+            self._choose(which)
+
+    def _choose(self, which: str) -> None:
         if which == "Accept" and self.proposal is not None:
             gains = self.proposal.gains
             self.s.apply_gains(gains)
@@ -317,10 +338,38 @@ class TunePanel:
         self.proposal = None
         self.a_choice.visible = False
         self.a_table.content = ""
+        self.a_what.content = ""
         self.s.set_ghosts([])
 
     def close(self) -> None:
         self.worker.close()
+
+
+def trials_description(config: Config, result: TuneResult) -> str:
+    """In words, next to the table: which move and which plant each trial is, and how
+    that differs from what the Response tab shows."""
+    from sim.tuning import loop_config
+
+    model = "paper" if config.plant.model == "paper" else "exact"
+    parts = []
+    for loop in result.gains:
+        c = loop_config(config, loop)
+        (sx, sy, st), (tx, ty, tt) = c.step.start, c.step.target
+        if loop == "position":
+            move = (f"the position loop alone: a move from x {sx:g}, y {sy:g} to x {tx:g}, "
+                    f"y {ty:g} m with the heading held at {math.degrees(st):.3g}°")
+        else:
+            move = (f"the heading loop alone: a turn from {math.degrees(st):.3g}° to "
+                    f"{math.degrees(tt):.3g}° with the position held")
+        parts.append(move)
+    plant = {"exact": "the exact model", "paper": "the paper's eq. (23)"}[model]
+    shown = config.plant.model
+    tail = ("" if shown == model else f" (the Response tab runs {shown}; "
+            "exact is pymunk without its integration error)")
+    return ('<div id="ot-trials-what" style="font-size:0.8em;color:#333">Each trial is '
+            + html.escape("; ".join(parts)) + f", on {html.escape(plant + tail)}. The "
+            "Response tab shows the whole step with both loops at once, so its figures "
+            "differ from these.</div>")
 
 
 def trials_table(result: TuneResult) -> str:

@@ -1,8 +1,10 @@
 """Turn simulation results into uPlot data and series (pure functions, no viser calls).
 
-Every plot's x axis is seconds (``time: False``), not clock time. A pinned reference
-response is drawn as grey dashed ghost traces; where there is none the ghost series
-is hidden.
+Every plot's x axis is seconds (``time: False``), not clock time; heading is plotted
+in degrees. A pinned reference response is drawn as grey dashed ghost traces; where
+there is none the ghost series is hidden. Each response plot marks where the response
+reached 90 % of its step (the end of the rise) and where it settled, and draws the
+spec band of the Tune tab's specs (the 90 % level and the overshoot ceiling).
 """
 
 from __future__ import annotations
@@ -14,13 +16,17 @@ import numpy as np
 from viser import uplot
 
 from sim.config import RobotConfig
+from sim.limits import LIMITS
 from sim.metrics import effective_target
 from sim.robust import AxisEnvelope
-from sim.runout import runout_mm
+from sim.runout import runout_formula, runout_mm
 from sim.simulate import SimResult
-from sim.tuning import Ghost
+from sim.tuning import Ghost, Specs
 
-AXIS_LABEL = {"x": "x [m]", "y": "y [m]", "theta": "θ [rad]"}
+AXIS_LABEL = {"x": "x [m]", "y": "y [m]", "theta": "θ [°]"}
+#: Page value per stored value (θ: radians -> degrees).
+AXIS_SCALE = {"x": 1.0, "y": 1.0, "theta": 180.0 / math.pi}
+MARK = "#111111"
 AXIS_COLOR = {"x": "#1f77b4", "y": "#2ca02c", "theta": "#d62728"}
 WHEEL_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 GHOST = "rgba(120, 120, 120, 0.75)"
@@ -35,7 +41,7 @@ BAND_EDGE = {"x": "rgba(31, 119, 180, 0.35)", "y": "rgba(44, 160, 44, 0.35)",
              "theta": "rgba(214, 39, 40, 0.35)"}
 OPTIMAL = "rgba(148, 60, 200, 0.85)"
 LOGGED = "#000000"
-ROLLER_RANGE = range(6, 41)
+ROLLER_RANGE = range(int(LIMITS["robot.rollers"].lo), int(LIMITS["robot.rollers"].hi) + 1)
 SECONDS = {"x": uplot.Scale(time=False)}
 
 
@@ -61,47 +67,79 @@ def logged_trace(t: np.ndarray, log_t: np.ndarray, values: np.ndarray,
     return np.interp(t, log_t, v)
 
 
+def _marker(t: np.ndarray, when: float | None) -> tuple[int, ...]:
+    """The sample index nearest ``when`` [s] (none if ``when`` is None)."""
+    if when is None or not math.isfinite(when) or len(t) == 0:
+        return ()
+    return (int(np.argmin(np.abs(t - when))),)
+
+
+def rise_end(t: np.ndarray, y: np.ndarray, y0: float, r: float) -> float | None:
+    """The time the response first reaches 90 % of its step [s] (None if never)."""
+    if abs(r - y0) < 1e-12:
+        return None
+    hit = np.nonzero((y - y0) / (r - y0) >= 0.9)[0]
+    return float(t[hit[0]]) if len(hit) else None
+
+
 def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
-              spec: tuple[float, float] | None = None,
-              ghosts: tuple[Ghost, ...] = (),
+              specs: Specs | None = None, ghosts: tuple[Ghost, ...] = (),
               envelope: AxisEnvelope | None = None, optimal=None,
               logged: tuple[np.ndarray, np.ndarray] | None = None) -> PlotData:
-    """Response of one axis with its set point, the reference ghost and spec lines.
+    """Response of one axis with its set point, the reference ghost, the rise and
+    settling markers and the spec band.
 
-    ``spec`` = (lower, upper) horizontal lines (the 90 % rise level and the overshoot
-    ceiling of the tuning specs), optional. ``ghosts``: the traces of tuning trials
-    (:func:`sim.tuning.ghost_trials`), drawn thin and light. ``envelope``: the spread
-    over an uncertainty box (:func:`sim.robust.robust`), drawn as two bands, min-max
-    and 10-90 %, around the trace (series "band max/min/p90/p10", last). ``optimal``:
-    the time-optimal move (:class:`sim.limit.LimitResult`, anything with ``t`` and
-    ``pose``), a dashed ghost held at its final pose after ``t_min``. ``logged``: (t, values)
-    of this axis from a robot log (the camera's poses), drawn as points beside the
-    simulation (series "robot log (camera)", hidden without a log).
+    ``specs``: the Tune tab's specs; their band (the 90 % level the rise time is
+    measured to, and the overshoot ceiling) is drawn on every axis with a step.
+    ``ghosts``: the traces of tuning trials (:func:`sim.tuning.ghost_trials`), drawn
+    thin and light. ``envelope``: the spread over an uncertainty box
+    (:func:`sim.robust.robust`), drawn as two bands, min-max and 10-90 %, around the
+    trace (series "band max/min/p90/p10", last). ``optimal``: the time-optimal move
+    (:class:`sim.limit.LimitResult`, anything with ``t`` and ``pose``), a dashed ghost
+    held at its final pose after ``t_min``. ``logged``: a robot log's (t, values) of
+    this axis, drawn as points.
     """
     j = ("x", "y", "theta").index(axis)
+    k = AXIS_SCALE[axis]
     t = result.t
+    y0 = result.config.step.start[j]
     # the controller turns the short way: show the set point it converges to
-    target = effective_target(axis, result.config.step.start[j], result.config.step.target[j])
-    y = np.where(np.isfinite(result.pose[:, j]), result.pose[:, j], 0.0)
-    ghost = _resample(reference, t, reference.pose[:, j]) if reference is not None else y
-    lo = np.full_like(t, spec[0] if spec else target)
-    hi = np.full_like(t, spec[1] if spec else target)
-    series = (
+    target = effective_target(axis, y0, result.config.step.target[j])
+    raw = np.where(np.isfinite(result.pose[:, j]), result.pose[:, j], 0.0)
+    y = raw * k
+    ghost = (_resample(reference, t, reference.pose[:, j]) * k if reference is not None
+             else y)
+    has_step = abs(target - y0) > 1e-9
+    m = result.metrics[axis]
+    band = has_step and specs is not None
+    lo = y0 + 0.9 * (target - y0)
+    hi = target + (specs.overshoot_pct / 100.0 if specs else 0.0) * (target - y0)
+    rise = _marker(t, rise_end(t, raw, y0, target)) if has_step else ()
+    settle = _marker(t, m.settling_time) if has_step else ()
+    series = [
         uplot.Series(label="t [s]"),
         uplot.Series(label=AXIS_LABEL[axis], stroke=AXIS_COLOR[axis], width=2),
         uplot.Series(label="set point", stroke=SETPOINT, width=1, dash=(6, 4)),
         uplot.Series(label="reference", stroke=GHOST, width=1.5, dash=(3, 3),
-         show=reference is not None),
-        uplot.Series(label="spec low", stroke=SPEC, width=1, dash=(2, 4), show=bool(spec)),
-        uplot.Series(label="spec high", stroke=SPEC, width=1, dash=(2, 4), show=bool(spec)),
-    )
-    data = [t, y, np.full_like(t, target), ghost, lo, hi]
-    series = list(series)
+                     show=reference is not None),
+        uplot.Series(label="spec: 90 % level", stroke=SPEC, width=1, dash=(2, 4), show=band),
+        uplot.Series(label="spec: overshoot ceiling", stroke=SPEC, width=1, dash=(2, 4),
+                     show=band),
+        uplot.Series(label="rise ends (90 %)", stroke=MARK, width=0,
+                     points=uplot.Series_Points(show=True, size=9, fill="#ffffff",
+                                                stroke=MARK, width=2, filter=rise)),
+        uplot.Series(label="settled (2 %)", stroke=MARK, width=0,
+                     points=uplot.Series_Points(show=True, size=9, fill=MARK, stroke=MARK,
+                                                filter=settle)),
+    ]
+    data = [t, y, np.full_like(t, target * k), ghost, np.full_like(t, lo * k),
+            np.full_like(t, hi * k), y, y]
     if optimal is not None:
-        data.append(np.interp(t, optimal.t, optimal.pose[:, j]))
+        data.append(np.interp(t, optimal.t, optimal.pose[:, j]) * k)
         series.append(uplot.Series(label="time-optimal", stroke=OPTIMAL, width=2,
                                    dash=(8, 4)))
-    log_y = y if logged is None else logged_trace(t, logged[0], logged[1], axis == "theta")
+    log_y = y if logged is None else logged_trace(t, logged[0], logged[1],
+                                                  axis == "theta") * k
     series.append(uplot.Series(label="robot log (camera)", stroke=LOGGED, width=0,
                                show=logged is not None,
                                points=uplot.Series_Points(show=True, size=4, fill=LOGGED,
@@ -109,13 +147,14 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
     data.append(log_y)
     for i, g in enumerate(ghosts):
         col = np.where(np.isfinite(g.pose[:, j]), g.pose[:, j], 0.0)
-        data.append(np.interp(t, g.t, col))
+        data.append(np.interp(t, g.t, col) * k)
         series.append(uplot.Series(label=f"trial {i + 1}", stroke=TRIAL, width=1))
     bands: tuple[uplot.Band, ...] = ()
     first = len(data)
     shown = envelope is not None
     for name in ("max", "min", "p90", "p10"):
-        col = y if envelope is None else _resample_band(envelope, t, getattr(envelope, name))
+        col = y if envelope is None else _resample_band(envelope, t,
+                                                         getattr(envelope, name)) * k
         data.append(col)
         series.append(uplot.Series(label=f"band {name}", stroke=BAND_EDGE[axis], width=0.5,
                                    show=shown, points=uplot.Series_Points(show=False)))
@@ -166,11 +205,18 @@ def voltage_plot(result: SimResult) -> PlotData:
 
 
 def runout_table(robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Roller counts that leave room for a roller, and the paper's run-out [mm] for each."""
+    """Roller counts that leave room for a roller, and the true run-out [mm] for each
+    (the paper's formula where it applies, the hub in the gap beyond)."""
     counts = [k for k in ROLLER_RANGE
               if math.pi / k - robot.half_gap_mm / robot.wheel_radius_mm > 0]
     values = [runout_mm(robot.wheel_radius_mm, k, robot.half_gap_mm) for k in counts]
     return np.array(counts, dtype=float), np.array(values)
+
+
+def runout_formula_table(robot: RobotConfig, counts: np.ndarray) -> np.ndarray:
+    """The paper's formula (eqs. 1-5) at each count [mm], right or not."""
+    return np.array([runout_formula(robot.wheel_radius_mm, int(k), robot.half_gap_mm)
+                     for k in counts])
 
 
 def runout_plot(robot: RobotConfig) -> PlotData:
@@ -186,6 +232,8 @@ def runout_plot(robot: RobotConfig) -> PlotData:
         uplot.Series(label="rollers"),
         uplot.Series(label="run-out [mm]", stroke="#1f77b4", width=2,
                      points=uplot.Series_Points(show=False)),
+        uplot.Series(label="formula (eqs. 1-5)", stroke="#888888", width=1, dash=(4, 3),
+                     points=uplot.Series_Points(show=False)),
         uplot.Series(label=f"current ({robot.rollers})", stroke="#d62728", width=0,
                      points=uplot.Series_Points(show=True, size=14, fill="#d62728",
                                                 stroke="#d62728", filter=current)),
@@ -193,7 +241,7 @@ def runout_plot(robot: RobotConfig) -> PlotData:
                      points=uplot.Series_Points(show=True, size=9, fill="#ffffff",
                                                 stroke="#ff7f0e", width=2, filter=paper)),
     )
-    return PlotData((n, values, values, values), series)
+    return PlotData((n, values, runout_formula_table(robot, n), values, values), series)
 
 
 #: uPlot scales of the Bode plots: ω on a log axis (distr 3), not clock time.

@@ -77,6 +77,7 @@ class RobotScene:
         self._play_from = 0.0
         self._wake = threading.Event()
         self._closed = False
+        self.frame_errors = 0  # frames that could not be drawn (playback goes on)
         self._player = threading.Thread(target=self._play_loop, daemon=True, name="playback")
         self._player.start()
 
@@ -150,7 +151,7 @@ class RobotScene:
         elif self._ref_path is not None:
             self._ref_path.visible = False
         self._result = result
-        self._pose_at(len(result.t) - 1)
+        self._pose_at(result, len(result.t) - 1)
         self.replay(result, delay=PLAY_DELAY)
 
     def show_path(self, track, config, show_target: bool = False) -> None:
@@ -180,7 +181,7 @@ class RobotScene:
         self.start.position = (x0, y0, 0.0)
         self.start.wxyz = yaw_quat(t0)
         self._result = track
-        self._pose_at(len(track.t) - 1)
+        self._pose_at(track, len(track.t) - 1)
         self.replay(track, delay=PLAY_DELAY)
 
     def replay(self, result: SimResult | None = None, delay: float = 0.0) -> None:
@@ -189,18 +190,22 @@ class RobotScene:
         self._play_from = time.monotonic() + delay
         self._wake.set()
 
-    def _pose_at(self, k: int) -> None:
-        x, y, th = (float(v) for v in self._result.pose[k])
+    def _pose_at(self, result: SimResult, k: int) -> None:
+        """Put the robot at sample ``k`` of ``result`` (the result the caller read: a
+        newer one may have arrived meanwhile)."""
+        x, y, th = (float(v) for v in result.pose[min(k, len(result.pose) - 1)])
         if math.isfinite(x) and math.isfinite(y) and math.isfinite(th):
             self.robot.position = (x, y, 0.0)
             self.robot.wxyz = yaw_quat(th)
 
     def _play_loop(self) -> None:
+        """Play each new result back; runs until :meth:`close` (the session's end),
+        whatever a frame meets: a result swapped mid-frame, a page gone for a moment."""
         while not self._closed:
             self._wake.wait()
             self._wake.clear()
             while not self._closed and self._result is not None:
-                r = self._result
+                r = self._result  # this frame's result, even if a newer one arrives
                 elapsed = time.monotonic() - self._play_from
                 if elapsed < 0:  # not rested yet: wait, or restart on a newer result
                     if self._wake.wait(-elapsed):
@@ -208,9 +213,9 @@ class RobotScene:
                     continue
                 k = min(len(r.t) - 1, int(elapsed / (r.t[1] - r.t[0])) if len(r.t) > 1 else 0)
                 try:
-                    self._pose_at(k)
-                except Exception:  # the client went away mid-frame
-                    return
+                    self._pose_at(r, k)
+                except Exception:  # noqa: BLE001 - one lost frame never ends playback
+                    self.frame_errors += 1
                 if k >= len(r.t) - 1:
                     break
                 if self._wake.wait(1.0 / FPS):  # a new result: restart at once

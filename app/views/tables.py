@@ -1,7 +1,9 @@
-"""HTML for the metrics table and the status line (pure functions).
+"""HTML and text the page shows: the metrics table, the status line, the error
+banners, the pinned reference, the run-out note (pure functions).
 
 Cells carry ``data-metric="axis.name"`` and the raw value in ``data-value`` so that
-tests and benchmarks can read them without parsing the formatting.
+tests and benchmarks can read them without parsing the formatting. Heading is shown
+in degrees on the page (θ rows, notes); the JSON API stays in radians.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import html
 import math
 
+from sim.config import Config, to_dict
 from sim.metrics import AxisMetrics
 from sim.simulate import SimResult
 
@@ -20,7 +23,11 @@ COLUMNS = (
     ("steady_state_error", "ss err"),
     ("coupling", "coupling"),
 )
-UNIT = {"x": "m", "y": "m", "theta": "rad"}
+UNIT = {"x": "m", "y": "m", "theta": "°"}
+#: Page value per stored value of each axis (θ: radians -> degrees).
+SCALE = {"x": 1.0, "y": 1.0, "theta": 180.0 / math.pi}
+#: Metrics in the axis' unit (scaled for θ); the others are seconds or percent.
+IN_AXIS_UNIT = ("peak", "steady_state_error", "coupling")
 
 _STYLE = (
     "<style>"
@@ -74,8 +81,8 @@ def metrics_table(result: SimResult, reference: SimResult | None = None,
 
     rows = []
     for axis, m in result.metrics.items():
-        d = m.to_dict()
-        ref = reference.metrics[axis].to_dict() if reference is not None else None
+        d = _shown(axis, m.to_dict())
+        ref = _shown(axis, reference.metrics[axis].to_dict()) if reference is not None else None
         cells = []
         for key, _ in COLUMNS:
             v = d[key]
@@ -104,6 +111,13 @@ def slip_line(result: SimResult) -> str:
             f'style="font-size:0.8em;padding:2px 3px">{html.escape(result.slip_summary)}</div>')
 
 
+def _shown(axis: str, d: dict) -> dict:
+    """Metrics in the page's units (θ's peak and errors in degrees)."""
+    k = SCALE[axis]
+    return {key: (v * k if key in IN_AXIS_UNIT and v is not None else v)
+            for key, v in d.items()}
+
+
 MODEL_NOTES = {
     "pymunk": " · plant: pymunk physics",
     "exact": " · plant: exact first-principles model",
@@ -113,11 +127,17 @@ MODEL_NOTES = {
 
 
 def status_line(result: SimResult | None, error: str | None = None) -> str:
-    """Stable / unstable with the plant in use, and the last error (the last good result
-    stays on screen)."""
+    """Stable / unstable with the plant in use; while the settings are invalid, says
+    so instead (the plots keep the last valid settings)."""
     parts = [_STYLE]
     model_note = MODEL_NOTES.get(result.config.plant.model, "") if result is not None else ""
-    if result is not None:
+    if error:
+        parts.append('<div class="ot-status ot-err" id="ot-status" data-stable="invalid">'
+                     "● settings invalid: nothing simulated</div>")
+        parts.append('<div class="ot-status ot-err" id="ot-error" style="margin-top:4px">'
+                     f"⚠ {html.escape(error)}<br><small>The plots show the last valid "
+                     "settings.</small></div>")
+    elif result is not None:
         if result.stable:
             parts.append('<div class="ot-status ot-ok" id="ot-status" data-stable="true">'
                          f"● stable{html.escape(model_note)}</div>")
@@ -125,10 +145,6 @@ def status_line(result: SimResult | None, error: str | None = None) -> str:
             bad = [a for a, m in result.metrics.items() if m.status == "unstable"]
             parts.append('<div class="ot-status ot-bad" id="ot-status" data-stable="false">'
                          f"● UNSTABLE ({', '.join(bad)}){html.escape(model_note)}</div>")
-    if error:
-        parts.append('<div class="ot-status ot-err" id="ot-error" style="margin-top:4px">'
-                     f"⚠ {html.escape(error)}<br><small>The plots show the last valid "
-                     "settings.</small></div>")
     return "".join(parts)
 
 
@@ -162,3 +178,78 @@ def tracking_table(track, path_name: str, reference=None) -> str:
     return (f'{_STYLE}<div style="overflow-x:auto"><table class="ot-metrics" '
             f'id="ot-track-metrics"><thead><tr><th>path</th>{head}</tr></thead><tbody><tr>'
             f"<td>{html.escape(path_name)}</td>{''.join(cells)}</tr></tbody></table></div>")
+
+
+def error_banner(error: str | None) -> str:
+    """The invalid-settings banner at the top of the Wheels, Tune and Analysis tabs."""
+    if not error:
+        return '<div class="ot-tab-error" data-error="" style="display:none"></div>'
+    return (f'{_STYLE}<div class="ot-status ot-err ot-tab-error" data-error="true">'
+            f"⚠ Settings invalid: {html.escape(error)}<br><small>This tab shows the last "
+            "valid settings.</small></div>")
+
+
+def input_message(text: str | None) -> str:
+    """The line that says why a typed value was not applied."""
+    if not text:
+        return '<div id="ot-input-msg" data-message=""></div>'
+    return (f'{_STYLE}<div class="ot-status ot-err" id="ot-input-msg" data-message="true">'
+            f"⚠ {html.escape(text)}</div>")
+
+
+def _setting_text(key: str, value) -> str:
+    """One setting as the page shows it (heading in degrees, noise in mm)."""
+    if key == "robot.wheel_angles_deg":
+        return "wheels " + "/".join(f"{a:g}" for a in value) + "°"
+    if key in ("step.start", "step.target"):
+        x, y, th = value
+        return (f"{key.split('.')[1]} x {x:g} m, y {y:g} m, θ {math.degrees(th):.4g}°")
+    if key == "plant.camera_noise_pos":
+        return f"camera noise {value * 1000:g} mm"
+    if key == "plant.camera_noise_heading":
+        return f"camera heading noise {math.degrees(value):.3g}°"
+    names = {"controller.position.kp": "position Kp", "controller.position.kd": "position Kd",
+             "controller.heading.kp": "heading Kp", "controller.heading.kd": "heading Kd"}
+    name = names.get(key, key.split(".", 1)[1].replace("_", " "))
+    return f"{name} {value:g}" if isinstance(value, float) else f"{name} {value}"
+
+
+def config_differences(reference: Config, current: Config) -> list[str]:
+    """Every setting in which ``reference`` differs from ``current``, as the page names
+    them with the reference's value."""
+
+    def flat(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out.update(flat(v, f"{prefix}{k}."))
+            else:
+                out[prefix + k] = tuple(v) if isinstance(v, list) else v
+        return out
+
+    a, b = flat(to_dict(reference)), flat(to_dict(current))
+    return [_setting_text(k, a[k]) for k in a if a[k] != b.get(k)]
+
+
+def reference_text(reference: Config, current: Config, label: str) -> str:
+    """What the pinned reference is: every setting in which it differs from now."""
+    diffs = config_differences(reference, current)
+    what = ("the same settings as now" if not diffs else
+            "differs from now in: " + "; ".join(diffs))
+    return f"Reference ({label}): {what}. Grey dashed traces; (±) in the table."
+
+
+def runout_text(config: Config) -> str:
+    """The Wheels tab's note: the true run-out, the paper's formula beside it."""
+    from sim.runout import formula_note, runout_formula, runout_mm
+
+    r = config.robot
+    now = runout_mm(r.wheel_radius_mm, r.rollers, r.half_gap_mm)
+    formula = runout_formula(r.wheel_radius_mm, r.rollers, r.half_gap_mm)
+    note = formula_note(r.wheel_radius_mm, r.rollers, r.half_gap_mm)
+    text = (f"Run-out at **{r.rollers} rollers**: **{now:.3g} mm** on R = "
+            f"{r.wheel_radius_mm:g} mm, c = {r.half_gap_mm:g} mm, flat-chord rollers "
+            f"(rolled: the hub's true bounce). Formula of eqs. (1)-(5): {formula:.3g} mm")
+    text += f" — {note}." if note else " (it applies here)."
+    return text + (" The paper went from 12 rollers (≈1 mm) to 22 (0.08-0.1 mm); no single "
+                   "R gives both figures.")
