@@ -269,7 +269,7 @@ def test_the_playback_thread_survives_a_result_switch_and_ends_with_its_session(
     import viser
 
     from app.views.scene import RobotScene
-    from tests.browser.conftest import free_port
+    from tests.support.browser import free_port
 
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
