@@ -59,9 +59,14 @@ def arm(page, want: str) -> None:
 
 
 def type_kp(page, kp: float) -> None:
-    page.locator("label", has_text="Position Kp [V/m]").first.locator(
+    """Type a Kp and press Enter: the page counts a typed value once it is complete
+    (app.panels._widgets.COMMIT_JS replays the box's input event then, which starts
+    the clock)."""
+    box = page.locator("label", has_text="Position Kp [V/m]").first.locator(
         "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator(
-        "input:not([type=hidden])").first.fill(f"{kp:g}")
+        "input:not([type=hidden])").first
+    box.fill(f"{kp:g}")
+    box.press("Enter")
 
 
 def latency(page, timeout: float = 30.0) -> float:

@@ -33,10 +33,11 @@ def test_guided_mode_through_one_kp_step_and_one_kd_step(page):
     assert kd.input_value() == "0" and thumb.get_attribute("aria-disabled") == "true"
     # typing into its box does not break the lock either
     set_value(page, "Position Kd [V·s/m]", 5)
-    page.locator(".ot-guide-line", has_text="Kd stays at 0").wait_for(timeout=15_000)
+    page.locator("#ot-input-msg", has_text="Position Kd is locked at 0").wait_for(
+        timeout=15_000)
     page.wait_for_function("(el) => el.value === '0'", arg=kd.element_handle(), timeout=15_000)
     # the spec lines are on the x plot now
-    legend = page.locator(".u-legend .u-series", has_text="spec high").first
+    legend = page.locator(".u-legend .u-series", has_text="spec: overshoot ceiling").first
     page.wait_for_function("(el) => !el.classList.contains('u-off')", arg=legend.element_handle(),
                            timeout=15_000)
     # Kp step: raise Kp, the page says what changed in Table 1's words
