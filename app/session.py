@@ -293,18 +293,25 @@ class TuningSession:
                       step=self.step.value())
 
     def changed(self) -> None:
-        """A widget changed: validate the settings and queue a simulation."""
+        """A widget changed: validate the settings and queue a simulation.
+
+        The sequence number and the settings are taken together, so a later number
+        never carries older settings (two threads changing widgets at once)."""
+        error = None
         with self._lock:
             if self._suspend:
                 return
             self._seq += 1
             seq = self._seq
-        try:
-            config = self.build_config()
-        except OmnitunerError as exc:
-            self._show_error(str(exc), seq)
+            try:
+                config = self.build_config()
+            except OmnitunerError as exc:
+                error = str(exc)
+            else:
+                self.worker.submit((seq, config, self.path.value()))
+        if error is not None:
+            self._show_error(error, seq)
             return
-        self.worker.submit((seq, config, self.path.value()))
         self.envelopes.schedule()
 
     def _gain_span(self, loop: str) -> tuple[tuple[float, float], tuple[float, float]]:

@@ -243,16 +243,27 @@ def test_the_tuner_says_which_move_and_plant_each_trial_is(tab):
 
 
 def test_concurrent_changes_leave_the_last_one_on_the_page(tab, monkeypatch):
-    """Many threads change the gains and redraw at once (as the worker, the tuner, the
-    reference and viser's callbacks do); the page ends on the last change, and no older
-    frame is ever drawn after a newer one."""
+    """Threads redraw the page while the gains change (as the tuner, the reference and
+    viser's callbacks do beside the worker); the page ends on the last change, and no
+    older frame is ever drawn after a newer one.
+
+    The race is provoked, not hoped for: the first redraw, having read the result it
+    draws, makes a newer change and waits (with a deadline) for the worker to deliver
+    it before it draws. Without one path for page updates, the newer frame lands first
+    and the redraw then puts the older one back on the page.
+    """
     import app.session as session_module
 
     pg, session = tab
     drawn: list[float] = []
     real = session_module.metrics_table
+    injected = threading.Event()
 
     def recording(result, reference=None):
+        if threading.current_thread().name == "redraw" and not injected.is_set():
+            injected.set()
+            session.controller.kp.value = 65.0  # a newer change, mid-redraw
+            session.worker.idle(5)  # delivered meanwhile, unless the page is locked
         drawn.append(result.config.controller.position.kp)
         return real(result, reference)
 
@@ -269,10 +280,11 @@ def test_concurrent_changes_leave_the_last_one_on_the_page(tab, monkeypatch):
             session.controller.kp.value = v  # the server-side path of a new value
             session.worker.idle(60)  # each change lands while the redraws go on
 
-    redrawers = [threading.Thread(target=redraw) for _ in range(3)]
+    redrawers = [threading.Thread(target=redraw, name="redraw") for _ in range(3)]
     for t in redrawers:
         t.start()
-    changer = threading.Thread(target=change, args=([70.0 + 2 * i for i in range(8)],))
+    assert injected.wait(30)
+    changer = threading.Thread(target=change, args=([70.0 + 2 * i for i in range(6)],))
     changer.start()
     changer.join()
     final = 123.5
@@ -290,7 +302,7 @@ def test_concurrent_changes_leave_the_last_one_on_the_page(tab, monkeypatch):
         r = rank.setdefault(kp, len(rank))
         assert r >= newest, f"frame {k} drew Kp {kp} after a newer result: {drawn[:k + 1]}"
         newest = r
-    assert drawn[-1] == final and len(rank) > 3
+    assert drawn[-1] == final and 65.0 in rank
     expected = simulate(with_gains(load_preset("robopersia-2005"), "position", final, 4))
     pg.wait_for_function(
         "(v) => document.querySelector('[data-metric=\"x.overshoot_pct\"]')"
