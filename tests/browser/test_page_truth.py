@@ -257,13 +257,14 @@ def test_concurrent_changes_leave_the_last_one_on_the_page(tab, monkeypatch):
     pg, session = tab
     drawn: list[float] = []
     real = session_module.metrics_table
-    injected = threading.Event()
+    injecting, injected = threading.Event(), threading.Event()
 
     def recording(result, reference=None):
-        if threading.current_thread().name == "redraw" and not injected.is_set():
-            injected.set()
+        if threading.current_thread().name == "redraw" and not injecting.is_set():
+            injecting.set()
             session.controller.kp.value = 65.0  # a newer change, mid-redraw
             session.worker.idle(5)  # delivered meanwhile, unless the page is locked
+            injected.set()
         drawn.append(result.config.controller.position.kp)
         return real(result, reference)
 
@@ -283,7 +284,7 @@ def test_concurrent_changes_leave_the_last_one_on_the_page(tab, monkeypatch):
     redrawers = [threading.Thread(target=redraw, name="redraw") for _ in range(3)]
     for t in redrawers:
         t.start()
-    assert injected.wait(30)
+    assert injected.wait(60)
     changer = threading.Thread(target=change, args=([70.0 + 2 * i for i in range(6)],))
     changer.start()
     changer.join()
