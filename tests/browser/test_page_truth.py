@@ -29,17 +29,13 @@ pytestmark = pytest.mark.browser
 
 @pytest.fixture(scope="module")
 def dash(tmp_path_factory):
-    import viser
+    from app.server import start
 
-    from app.server import Dashboard
-
-    port = free_port()
-    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
-    d = Dashboard(server, tmp_path_factory.mktemp("presets"))
-    d.url = f"http://127.0.0.1:{port}"
+    running = start("127.0.0.1", free_port(), tmp_path_factory.mktemp("presets"))
+    d = running.dashboard
+    d.url = running.url
     yield d
-    d.close()
-    server.stop()
+    running.close()
 
 
 @pytest.fixture
