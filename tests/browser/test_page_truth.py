@@ -255,14 +255,14 @@ def test_concurrent_changes_leave_the_last_one_on_the_page(tab, monkeypatch):
     real = session_module.metrics_table
     injecting, injected = threading.Event(), threading.Event()
 
-    def recording(result, reference=None):
+    def recording(result, *args, **kwargs):
         if threading.current_thread().name == "redraw" and not injecting.is_set():
             injecting.set()
             session.controller.kp.value = 65.0  # a newer change, mid-redraw
             session.worker.idle(5)  # delivered meanwhile, unless the page is locked
             injected.set()
         drawn.append(result.config.controller.position.kp)
-        return real(result, reference)
+        return real(result, *args, **kwargs)
 
     monkeypatch.setattr(session_module, "metrics_table", recording)
     stop = threading.Event()
