@@ -1,11 +1,24 @@
-"""A long computation in its own process, reporting progress (the Robot data fit).
+"""Jobs in child processes: the Robot data fit (:class:`ProgressJob`) and each
+session's cancellable, time-limited jobs (:class:`JobRunner`).
 
-A fit holds the GIL for a second or more; in a thread of the server it would stall
-every session's sliders. :class:`ProgressJob` runs it in a spawned, lower-priority
-child process instead. The child calls ``fn(*args, progress=report)``; each report
-and the result come back over a pipe, read by one thread of the server that hands
-them to the callbacks. Starting a job while one runs cancels the running one (the
-newest request wins); :meth:`close` ends it with the session.
+A fit, an analysis, a tuning run or a heavy simulation holds the GIL for a second or
+more; in a thread of the server it would stall every other session's updates.
+
+:class:`ProgressJob` runs one fit in a spawned, lower-priority child. The child calls
+``fn(*args, progress=report)``; each report and the result come back over a pipe, read
+by one thread of the server that hands them to the callbacks. Starting a job while one
+runs cancels the running one (the newest request wins); a job past its time limit is
+killed and reported; :meth:`ProgressJob.close` ends it with the session.
+
+:class:`JobRunner` runs one kind of job for one session at a time in its own child;
+:meth:`JobRunner.cancel` (a newer request of the same kind, or the tab closing) kills
+that process at once, whatever it is computing, and the next job gets a fresh one. A
+job that outlives its time limit is killed the same way and reported as
+:class:`JobTimeout`. So one session's job never waits for another's, and nothing a job
+does can keep the server from stopping. Its children come from a fork server that has
+imported the simulation code once, so a new child starts in milliseconds and shares
+those pages; a child asks the kernel to kill it when its parent (the fork server, which
+ends with the server) goes away, and an idle child exits after :data:`IDLE_EXIT` seconds.
 """
 
 from __future__ import annotations
@@ -15,19 +28,22 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any
 
+from sim.errors import OmnitunerError
+
 _CTX = multiprocessing.get_context("spawn")
+#: Time limit of a fit [s]: a ProgressJob still running then is killed and reported.
+FIT_LIMIT = 300.0
 
 
 def _child(conn, fn: Callable[..., Any], args: tuple) -> None:  # pragma: no cover - child
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops its children itself
     with contextlib.suppress(OSError):
         os.nice(10)
-    from sim.errors import OmnitunerError
-
     def report(fraction: float, text: str) -> None:
         conn.send(("progress", float(fraction), str(text)))
 
@@ -48,9 +64,11 @@ class ProgressJob:
 
     def __init__(self, on_progress: Callable[[float, str], None],
                  on_done: Callable[[Any], None], on_error: Callable[[str], None],
-                 name: str = "job") -> None:
+                 name: str = "job", time_limit: float = FIT_LIMIT) -> None:
         self._on_progress, self._on_done, self._on_error = on_progress, on_done, on_error
         self._name = name
+        self.time_limit = time_limit
+        self._timer: threading.Timer | None = None
         self._lock = threading.Lock()
         self._proc = None
         self._generation = 0
@@ -77,6 +95,23 @@ class ProgressJob:
             self._proc = proc
         threading.Thread(target=self._read, args=(recv, proc, gen), daemon=True,
                          name=f"{self._name}-reader").start()
+        timer = threading.Timer(self.time_limit, self._expire, args=(proc, gen))
+        timer.daemon = True
+        with self._lock:
+            old, self._timer = self._timer, timer
+        if old is not None:
+            old.cancel()
+        timer.start()
+
+    def _expire(self, proc, gen: int) -> None:
+        """The job's time limit has passed: kill it if it is still the running one."""
+        with self._lock:
+            if gen != self._generation or self._closed or not proc.is_alive():
+                return
+            self._generation += 1  # its reader drains quietly; the error is reported here
+            self._stop_locked()
+        self._on_error(f"the {self._name} stopped: it ran past its time limit of "
+                       f"{self.time_limit:g} s")
 
     def cancel(self) -> None:
         with self._lock:
@@ -131,3 +166,248 @@ class ProgressJob:
             with self._lock:
                 if self._proc is proc:
                     self._proc = None
+                    if self._timer is not None:  # done: no time limit to watch
+                        self._timer.cancel()
+                        self._timer = None
+
+
+#: An idle job process exits after this long without a job [s].
+IDLE_EXIT = 30.0
+#: How often a waiting runner looks for cancellation [s].
+POLL = 0.05
+#: Modules the fork server imports once for every child.
+PRELOAD = ["sim.simulate", "sim.analysis", "sim.tuning", "numpy", "scipy.linalg"]
+
+_context_lock = threading.Lock()
+_context = None
+_live: set = set()  # every job process started, for kill_all()
+_live_lock = threading.Lock()
+
+
+class JobCancelled(OmnitunerError):
+    """The job was cancelled: a newer request replaced it, or its tab closed."""
+
+
+class JobTimeout(OmnitunerError):
+    """The job ran past its time limit and was stopped."""
+
+
+def _mp():
+    global _context
+    with _context_lock:
+        if _context is None:
+            try:
+                ctx = multiprocessing.get_context("forkserver")
+                ctx.set_forkserver_preload(PRELOAD)
+            except ValueError:  # pragma: no cover - no fork server on this platform
+                ctx = multiprocessing.get_context("spawn")
+            _context = ctx
+        return _context
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _child(conn, parent_pid: int) -> None:  # pragma: no cover - runs in the child
+    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops its children itself
+    with contextlib.suppress(OSError):
+        os.nice(10)
+    while True:
+        if not conn.poll(IDLE_EXIT):
+            return
+        try:
+            fn, args, wants_progress = conn.recv()
+        except (EOFError, OSError):
+            return
+
+        def progress(frac: float, text: str = "") -> None:
+            conn.send(("progress", float(frac), str(text)))
+
+        try:
+            result = fn(*args, progress) if wants_progress else fn(*args)
+        except BaseException as exc:  # sent back and raised in the parent
+            try:
+                conn.send(("error", exc))
+            except Exception:
+                conn.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+        else:
+            conn.send(("done", result))
+
+
+class JobRunner:
+    """Run one kind of job for one session, one at a time, in a child process.
+
+    The child is leased to the job that runs on it: only that job's thread touches its
+    pipe; :meth:`cancel` only kills the child, and the job's thread, seeing the pipe
+    end, cleans up. A child that finished its job is kept for the next one.
+    """
+
+    def __init__(self, name: str, time_limit: float) -> None:
+        self.name = name
+        self.time_limit = time_limit
+        self._timer: threading.Timer | None = None
+        self._lock = threading.Lock()
+        self._idle: tuple | None = None  # (process, pipe) waiting for a job
+        self._busy = None  # the process running a job
+        self._generation = 0  # bumped by cancel(): the running job is then abandoned
+        self._floor = 0  # jobs with a ticket below this are cancelled
+        self._ticket: int | None = None  # the running job's ticket
+        self._closed = False
+        self.started = 0  # processes started (for tests)
+
+    def _lease(self) -> tuple:
+        """A live child and its pipe for one job (under the lock)."""
+        if self._idle is not None:
+            proc, conn = self._idle
+            self._idle = None
+            if proc.is_alive():
+                return proc, conn
+            _discard(proc, conn)
+        ctx = _mp()
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_child, args=(child, os.getpid()), daemon=True,
+                           name=f"omnituner-{self.name}")
+        proc.start()
+        child.close()
+        with _live_lock:
+            _live.add(proc)
+        self.started += 1
+        return proc, parent
+
+    def run(self, fn: Callable[..., Any], *args: Any,
+            progress: Callable[[float, str], None] | None = None,
+            ticket: int | None = None) -> Any:
+        """``fn(*args)`` (with a ``progress(frac, text)`` last when given) in the child.
+
+        Raises :class:`JobCancelled` if :meth:`cancel` is called meanwhile (for a
+        ``ticket`` below the one it names, or for any job) and :class:`JobTimeout` past
+        the time limit; the child is killed in both cases.
+        """
+        with self._lock:
+            if self._closed:
+                raise JobCancelled(f"{self.name}: the session is closed")
+            if ticket is not None and ticket < self._floor:
+                raise JobCancelled(f"{self.name}: replaced by a newer request")
+            generation = self._generation
+            proc, conn = self._lease()
+            self._busy, self._ticket = proc, ticket
+        keep = False
+        try:
+            conn.send((fn, args, progress is not None))
+            deadline = time.monotonic() + self.time_limit
+            def stale() -> bool:
+                return self._generation != generation or (
+                    ticket is not None and ticket < self._floor)
+
+            while True:
+                if stale():
+                    raise JobCancelled(f"{self.name}: replaced by a newer request")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise JobTimeout(f"{self.name} stopped: it ran past its time limit of "
+                                     f"{self.time_limit:g} s")
+                try:
+                    message = conn.recv() if conn.poll(min(POLL, left)) else None
+                except (EOFError, OSError):
+                    if stale():
+                        raise JobCancelled(f"{self.name}: replaced by a newer request") \
+                            from None
+                    proc.join(1)
+                    raise OmnitunerError(f"{self.name}: the job process ended unexpectedly "
+                                         f"(exit code {proc.exitcode})") from None
+                if message is None:
+                    continue
+                if message[0] == "progress":
+                    if progress is not None:
+                        progress(message[1], message[2])
+                    continue
+                keep = True
+                if message[0] == "error":
+                    raise message[1]
+                return message[1]
+        finally:
+            with self._lock:
+                self._busy, self._ticket = None, None
+                if keep and not self._closed and self._generation == generation \
+                        and self._idle is None:
+                    self._idle = (proc, conn)
+                else:
+                    _discard(proc, conn)
+
+    def cancel(self, below: int | None = None) -> None:
+        """Stop the running job at once (its :meth:`run` raises JobCancelled).
+
+        With ``below``, only a job whose ticket is lower (an older request) is stopped,
+        and no such job starts afterwards; a newer one, already running, goes on.
+        """
+        with self._lock:
+            if below is None:
+                self._generation += 1
+            else:
+                self._floor = max(self._floor, below)
+                if self._ticket is None or self._ticket >= below:
+                    return
+            if self._busy is not None:
+                with contextlib.suppress(Exception):
+                    self._busy.kill()
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._generation += 1
+            if self._busy is not None:
+                with contextlib.suppress(Exception):
+                    self._busy.kill()
+            idle, self._idle = self._idle, None
+        if idle is not None:
+            _discard(*idle)
+
+
+def _discard(proc, conn) -> None:
+    """Kill a child, close its pipe and reap it in the background."""
+    with contextlib.suppress(Exception):
+        proc.kill()
+    with contextlib.suppress(OSError):
+        conn.close()
+    threading.Thread(target=_reap, args=(proc,), daemon=True).start()
+
+
+def tune_job(config, specs, loop, sampled, progress):
+    """The Tune tab's job: the paper's procedure (on the worst of ``sampled`` when
+    given), then the ghost traces of its trials."""
+    from sim.tuning import ghost_trials, tune
+
+    result = tune(config, specs, loop, progress, sampled)
+    return result, ghost_trials(config, result)
+
+
+def simulate_job(config):
+    """A simulation too heavy for the server's own threads."""
+    from sim.simulate import simulate
+
+    return simulate(config)
+
+
+def _reap(proc) -> None:
+    with contextlib.suppress(Exception):
+        proc.join(5)
+    with _live_lock:
+        _live.discard(proc)
+
+
+def kill_all() -> None:
+    """SIGKILL every job process still alive (the server's last act)."""
+    with _live_lock:
+        procs = list(_live)
+    procs += multiprocessing.active_children()  # ProgressJob's, and any other
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.kill()

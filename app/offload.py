@@ -1,57 +1,68 @@
-"""A process for the heavy side computations (the Analysis tab).
+"""Heavy side computations of one session, out of the server's process.
 
-Simulations in Python hold the GIL; an analysis computed in a thread of the server
-would stall every session's slider updates while it runs. It runs in one separate,
-lower-priority process instead, shared by the sessions of a server.
+Simulations in Python hold the GIL; an analysis, a map or a tuning run computed in a
+thread of the server would stall every other session's updates. Each session owns one
+:class:`Offloader`; :meth:`Offloader.run` runs a picklable function in a child process
+of that session, one child per kind of job (the function's name), so one session's
+jobs never wait for another's. Each kind is a :class:`app.jobs.JobRunner`: a job is
+killed at once when a newer request of its kind cancels it or the tab closes, and is
+stopped at its time limit.
 """
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing
-import os
-import signal
 import threading
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
+from .jobs import JobRunner, kill_all  # noqa: F401 - kill_all: the server's last act
 
-def _lower_priority() -> None:  # pragma: no cover - runs in the child
-    # Ctrl-C in the terminal reaches the whole process group; the server stops this
-    # process itself, so the child ignores SIGINT instead of printing a traceback.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    with contextlib.suppress(OSError):
-        os.nice(10)
+#: Time limit of a job [s], by the name of the function it runs; others get DEFAULT_LIMIT.
+LIMITS = {"analysis_report": 90.0, "tune": 300.0, "tune_job": 300.0,
+          "simulate_job": 30.0}
+DEFAULT_LIMIT = 120.0
 
 
 class Offloader:
-    """Run picklable functions in one spawned worker process, started on first use."""
+    """One session's job processes, one per kind of job, started on first use."""
 
-    def __init__(self) -> None:
-        self._pool: ProcessPoolExecutor | None = None
+    def __init__(self, name: str = "session") -> None:
+        self.name = name
+        self._runners: dict[str, JobRunner] = {}
         self._lock = threading.Lock()
+        self._closed = False
 
-    def run(self, fn: Callable[..., Any], *args: Any) -> Any:
+    def runner(self, kind: str) -> JobRunner:
         with self._lock:
-            if self._pool is None:
-                self._pool = ProcessPoolExecutor(
-                    max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                    initializer=_lower_priority)
-            pool = self._pool
-        return pool.submit(fn, *args).result()
+            r = self._runners.get(kind)
+            if r is None:
+                r = JobRunner(f"{kind} of {self.name}", LIMITS.get(kind, DEFAULT_LIMIT))
+                if self._closed:
+                    r.close()
+                self._runners[kind] = r
+            return r
+
+    def run(self, fn: Callable[..., Any], *args: Any,
+            progress: Callable[[float, str], None] | None = None,
+            ticket: int | None = None) -> Any:
+        """``fn(*args)`` in this session's process for ``fn``'s kind (see JobRunner.run)."""
+        return self.runner(fn.__name__).run(fn, *args, progress=progress, ticket=ticket)
+
+    def cancel(self, fn: Callable[..., Any], below: int | None = None) -> None:
+        """Stop the running job of ``fn``'s kind (only an older one with ``below``)."""
+        self.runner(fn.__name__).cancel(below)
 
     def close(self) -> None:
+        """Kill every job process of the session (its tab closed)."""
         with self._lock:
-            pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+            self._closed = True
+            runners = list(self._runners.values())
+        for r in runners:
+            r.close()
 
 
-def kill_all() -> None:
-    """SIGKILL every child process of this process's pools (the server's last act)."""
-    import multiprocessing as mp
-
-    for child in mp.active_children():
-        with contextlib.suppress(Exception):
-            child.kill()
+def interrupter(offload: Offloader | None, fn: Callable[..., Any]) -> Callable[[], None] | None:
+    """For :class:`app.worker.LatestWins`: cancel the running job of ``fn``'s kind."""
+    if offload is None or not isinstance(offload, Offloader):
+        return None
+    return lambda: offload.cancel(fn)

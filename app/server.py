@@ -22,6 +22,8 @@ from sim.errors import OmnitunerError
 #: SIGTERM or SIGINT ends the process within this many seconds, whatever its threads
 #: and child processes are doing (the orderly stop normally takes well under 1 s).
 STOP_DEADLINE = 4.0
+#: How long a refused upload's notice waits for its tab's session to be built [s].
+UPLOAD_NOTICE_WAIT = 30.0
 
 
 class Dashboard:
@@ -30,40 +32,71 @@ class Dashboard:
     def __init__(self, server, presets_dir: Path | None = None) -> None:
         from sim.library import PresetLibrary
 
-        from .offload import Offloader
         from .session import TuningSession
 
         self.server = server
         self.library = PresetLibrary(presets_dir)
-        self.offload = Offloader()
         self.sessions: dict[int, TuningSession] = {}
+        self._gone: set[int] = set()  # clients that left before their session was kept
+        self._ended: set[int] = set()  # clients connected without a session
         self.gate = None  # set by serve(); until then no client is accepted
         self.refused_clients = 0
         self._peer_of: dict[int, tuple] = {}
         self._lock = threading.Lock()
+        self._kept = threading.Condition(self._lock)  # notified when a connect is done
         self._closed = False
 
         @server.on_client_connect
         def _(client) -> None:
-            peer = self._peer(client.client_id)
+            cid = client.client_id
+            peer = self._peer(cid)
             if self.gate is None or not self.gate.is_own(peer):
-                self._refuse(client.client_id)
+                self._refuse(cid)
+                self._finished(cid, None)
                 return
             with self._lock:
-                if self._closed:
-                    return
-            session = TuningSession(client, self.library, offload=self.offload)
-            with self._lock:
-                self.sessions[client.client_id] = session
-                self._peer_of[client.client_id] = peer
+                skip = self._closed or cid in self._gone
+                if not skip:
+                    self._peer_of[cid] = peer
+            session = None
+            if not skip:
+                try:
+                    session = TuningSession(client, self.library)
+                except Exception:  # the client left mid-build, say: nothing is kept
+                    session = None
+            self._finished(cid, session)
 
         @server.on_client_disconnect
         def _(client) -> None:
+            # viser runs connect and disconnect callbacks on its thread pool, in no set
+            # order: a client that leaves at once may be gone before its session is built
+            cid = client.client_id
             with self._lock:
-                session = self.sessions.pop(client.client_id, None)
-                self._peer_of.pop(client.client_id, None)
+                session = self.sessions.pop(cid, None)
+                self._peer_of.pop(cid, None)
+                if session is None:
+                    if cid in self._ended:
+                        self._ended.discard(cid)  # its connect callback kept nothing
+                    else:
+                        self._gone.add(cid)  # its connect callback will close what it builds
             if session is not None:
                 session.close()
+
+    def _finished(self, cid: int, session) -> None:
+        """The connect callback of ``cid`` is done: keep ``session``, or close it if the
+        client has left meanwhile."""
+        with self._lock:
+            self._kept.notify_all()
+            gone = self._closed or cid in self._gone
+            self._gone.discard(cid)
+            if session is not None and not gone:
+                self.sessions[cid] = session
+                return
+            self._peer_of.pop(cid, None)
+            if not gone:
+                self._ended.add(cid)  # refused or failed, and still connected
+        if session is not None:
+            session.close()
 
     def _connection(self, client_id: int):
         # viser has no public way to the peer address of a client: read its table
@@ -88,13 +121,12 @@ class Dashboard:
         """The gate dropped an upload announced as ``size`` bytes: tell that tab."""
         with self._lock:
             cid = next((c for c, p in self._peer_of.items() if p == tuple(peer)), None)
+            # a tab can upload while its session is still being built: wait for it
+            self._kept.wait_for(lambda: cid is None or cid in self.sessions
+                                or cid not in self._peer_of, timeout=UPLOAD_NOTICE_WAIT)
             session = self.sessions.get(cid) if cid is not None else None
         if session is not None:
-            from .panels.presets import MAX_UPLOAD_BYTES
-
-            session.presets.say(f"{filename}: {size // 1024} kB is over the "
-                                f"{MAX_UPLOAD_BYTES // 1024} kB limit for a preset; not "
-                                "received", error=True)
+            session.upload_refused(filename, size)
 
     def close(self) -> None:
         with self._lock:
@@ -102,17 +134,16 @@ class Dashboard:
             sessions, self.sessions = list(self.sessions.values()), {}
         for s in sessions:
             s.close()
-        self.offload.close()
 
 
 def _exit_after(seconds: float) -> threading.Timer:
     """End the process in ``seconds`` unless it has ended by then (a daemon timer)."""
 
     def force() -> None:
-        from . import offload
+        from . import jobs
 
         with contextlib.suppress(Exception):
-            offload.kill_all()
+            jobs.kill_all()
         print("omnituner: stopped (forced: threads were still busy)", flush=True)
         os._exit(0)
 

@@ -14,7 +14,6 @@ import math
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
@@ -26,9 +25,11 @@ from sim.library import PresetLibrary
 from sim.limit import settle_time
 from sim.presets import DEFAULT_PRESET
 from sim.robotlog import RobotLog
-from sim.simulate import SimResult, simulate
+from sim.simulate import SimResult, check_budget, integration_steps, simulate
 from sim.track import TrackResult, track
 
+from .jobs import JobCancelled, simulate_job
+from .offload import Offloader
 from .panels.analysis import AnalysisPanel
 from .panels.controller import ControllerPanel
 from .panels.frequency import FrequencyPanel
@@ -49,10 +50,13 @@ from .views.scene import RobotScene
 from .views.tables import metrics_table, status_line, tracking_table
 from .worker import LatestWins
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .offload import Offloader
-
 PLOT_ASPECT = 2.6
+#: Simulations of up to this many integration steps run in the server's own thread
+#: (the default step takes 3,000; about 15 ms on pymunk); heavier ones run in the
+#: session's job process, so they never hold the GIL other tabs need.
+IN_THREAD_STEPS = 20_000
+#: ``offload`` default: the session makes its own job processes (app.offload).
+OWN = "own"
 
 
 @dataclass(frozen=True)
@@ -77,15 +81,28 @@ class PathView:
 
 class TuningSession:
     def __init__(self, client: viser.ClientHandle, library: PresetLibrary | None = None,
-                 preset: str = DEFAULT_PRESET, offload: Offloader | None = None) -> None:
+                 preset: str = DEFAULT_PRESET, offload: Offloader | str | None = OWN) -> None:
+        """``offload``: where heavy jobs run; by default this session's own job
+        processes (closed with it), None to compute them in threads (unit tests)."""
+        self.built = False  # widget changes are ignored until the whole page is built
+        self.closed = False
+        self._lock = threading.Lock()
         self.client = client
-        self.offload = offload  # app.offload.Offloader for the Analysis tab, or None
+        self._own_offload = offload == OWN
+        self.offload = Offloader(f"session {client.client_id}") if offload == OWN else offload
+        try:
+            self._build(client, library, preset)
+        except BaseException:
+            self.close()  # no worker thread or job process outlives a failed build
+            raise
+
+    def _build(self, client: viser.ClientHandle, library: PresetLibrary | None,
+               preset: str) -> None:
         self.library = library or PresetLibrary()
         self.preset_name = preset
         self.preset_config = self.library.load(preset)
         self._suspend = 0
         self._seq = 0
-        self._lock = threading.Lock()
         self.current: View | None = None  # last good view on screen
         self.reference: View | None = None
         self.error: str | None = None
@@ -94,7 +111,6 @@ class TuningSession:
         self.optimal = None  # sim.limit.LimitResult of the current step, once computed
         self.current_path: PathView | None = None
         self._mode_shown = False  # the Response tab shows the Path widgets
-        self.closed = False
         gui = client.gui
 
         gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
@@ -138,7 +154,9 @@ class TuningSession:
         self.ref_worker = LatestWins(self._compute, self._deliver_reference, self._failed,
                                      name=f"reference-{client.client_id}")
         self._show_config(self.preset_config)
-        self.changed()
+        with self._lock:
+            self.built = True
+        self.changed()  # what the widgets hold now, whatever the page sent meanwhile
 
     # -- layout ------------------------------------------------------------------------
     def _build_plots(self, gui) -> None:
@@ -258,18 +276,28 @@ class TuningSession:
                       step=self.step.value())
 
     def changed(self) -> None:
-        """A widget changed: validate the settings and queue a simulation."""
+        """A widget changed: validate the settings and queue a simulation.
+
+        The settings are read and queued under one lock, so requests reach the worker
+        in the order they read the widgets: the last one simulated is what they show.
+        """
         with self._lock:
-            if self._suspend:
+            if self._suspend or not self.built or self.closed:
                 return
             self._seq += 1
             seq = self._seq
-        try:
-            config = self.build_config()
-        except OmnitunerError as exc:
-            self._show_error(str(exc))
+            try:
+                config = self.build_config()
+            except OmnitunerError as exc:
+                error: str | None = str(exc)
+            else:
+                error = None
+                self.worker.submit((seq, config, self.path.value()))
+        if error is not None:
+            self._show_error(error)
             return
-        self.worker.submit((seq, config, self.path.value()))
+        if self.offload is not None:
+            self.offload.cancel(simulate_job, below=seq)  # a heavy run of older settings
         self.envelopes.schedule()
 
     def _gain_span(self, loop: str) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -458,6 +486,10 @@ class TuningSession:
         seq, config, *rest = request
         spec: PathSpec | None = rest[0] if rest else None
         if spec is None:
+            check_budget(config)  # refused here, with its message, before any job starts
+            if self.offload is not None and integration_steps(config) > IN_THREAD_STEPS:
+                return View(config=config, seq=seq,
+                            result=self.offload.run(simulate_job, config, ticket=seq))
             return View(config=config, result=simulate(config), seq=seq)
         path = spec.build(config)
         run = track(config, path)
@@ -510,6 +542,8 @@ class TuningSession:
                 f"{text}</div>")
 
     def _failed(self, request, exc: BaseException) -> None:
+        if isinstance(exc, JobCancelled):
+            return  # newer settings are on their way
         msg = str(exc) if isinstance(exc, OmnitunerError) else \
             f"simulation failed: {exc.__class__.__name__}: {exc}"
         self._show_error(msg)
@@ -552,18 +586,23 @@ class TuningSession:
             self.analysis.schedule()
             self.frequency.schedule()
 
+    def upload_refused(self, filename: str, size: int) -> None:
+        """The server dropped an upload from this tab at its announced size."""
+        if not self.closed and hasattr(self, "presets"):
+            self.presets.refused(filename, size)
+
     def close(self) -> None:
-        self.closed = True
-        self.worker.close()
-        self.ref_worker.close()
-        self.tune.close()
-        self.envelopes.close()
-        self.perfmap.close()
-        self.analysis.close()
-        self.frequency.close()
-        self.limit.close()
-        self.robot_data.close()
-        self.scene.close()
+        """Stop the workers and kill the job processes; safe on a half-built session."""
+        with self._lock:
+            self.closed = True
+        for name in ("worker", "ref_worker", "tune", "envelopes", "perfmap", "analysis",
+                     "frequency", "limit", "robot_data", "scene"):
+            part = getattr(self, name, None)
+            if part is not None:
+                with contextlib.suppress(Exception):
+                    part.close()
+        if self._own_offload and self.offload is not None:
+            self.offload.close()
 
 
 def _update_plot(handle, plot) -> None:

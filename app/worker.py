@@ -20,8 +20,12 @@ class LatestWins:
 
     def __init__(self, compute: Callable[[Any], Any],
                  deliver: Callable[[Any, Any], None],
-                 fail: Callable[[Any, BaseException], None], name: str = "worker") -> None:
+                 fail: Callable[[Any, BaseException], None], name: str = "worker",
+                 interrupt: Callable[[], None] | None = None) -> None:
+        """``interrupt``: called when a request arrives while one is computing, to stop
+        that one (a job process, say: :func:`app.offload.interrupter`)."""
         self._compute, self._deliver, self._fail = compute, deliver, fail
+        self._interrupt = interrupt
         self._cond = threading.Condition()
         self._pending: Any = None
         self._has_pending = False
@@ -37,6 +41,13 @@ class LatestWins:
                 self.dropped += 1
             self._pending, self._has_pending = request, True
             self._cond.notify()
+            if self._busy and self._interrupt is not None:
+                # under the lock: the worker cannot have taken this newer request yet,
+                # so what is interrupted is the older one
+                try:
+                    self._interrupt()
+                except Exception:  # pragma: no cover - never let a submit fail
+                    traceback.print_exc()
 
     def idle(self, timeout: float = 10.0) -> bool:
         """Wait until nothing is pending or running (for tests and shutdown)."""
@@ -60,6 +71,10 @@ class LatestWins:
             try:
                 result = self._compute(request)
             except Exception as exc:  # shown to the user; the worker keeps going
+                from .jobs import JobCancelled
+
+                if isinstance(exc, JobCancelled):
+                    continue  # replaced by a newer request, or its tab closed
                 try:
                     self._fail(request, exc)
                 except Exception:  # pragma: no cover - never let the worker die

@@ -22,6 +22,7 @@ from sim.analysis import AnalysisReport, analysis_report, step_length
 from sim.config import Config
 from sim.errors import OmnitunerError
 
+from ..offload import interrupter
 from ..views.images import polar_image, stability_image
 from ..worker import LatestWins
 
@@ -65,7 +66,8 @@ class AnalysisPanel:
             self.polar = gui.add_image(np.full((300, 300, 3), 255, np.uint8), format="png")
             self.polar_note = gui.add_markdown("")
         self.loop.on_update(lambda _e: self.schedule(0.0))
-        self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
+        self.worker = LatestWins(self._compute, self._show, self._failed, name=name,
+                                 interrupt=interrupter(offload, analysis_report))
 
     @staticmethod
     def _scales() -> dict[str, uplot.Scale]:

@@ -19,6 +19,7 @@ from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.frequency import FrequencyViews, frequency_views
 
+from ..offload import interrupter
 from ..views.figures import locus_image, nyquist_image
 from ..views.plots import LOG_OMEGA, bode_plots
 from ..worker import LatestWins
@@ -63,7 +64,8 @@ class FrequencyPanel:
                                             aspect=2.2)
             self.nyquist = gui.add_image(blank, format="png")
             self.locus = gui.add_image(blank, format="png")
-        self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
+        self.worker = LatestWins(self._compute, self._show, self._failed, name=name,
+                                 interrupt=interrupter(offload, frequency_job))
 
     @staticmethod
     def _axes(label: str) -> tuple:

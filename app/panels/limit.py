@@ -19,6 +19,7 @@ from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.limit import LimitResult, limit_sentence, minimum_time
 
+from ..offload import interrupter
 from ..worker import LatestWins
 
 LIMIT_DELAY = 0.5  # [s] settings at rest before the minimum time is recomputed
@@ -51,7 +52,8 @@ class LimitPanel:
         self._settle: float | None = None
         self._message = "computing the time-optimal move…"
         self.line = gui.add_html(self._html())
-        self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
+        self.worker = LatestWins(self._compute, self._show, self._failed, name=name,
+                                 interrupt=interrupter(offload, minimum_time))
 
     def _html(self) -> str:
         if self.result is not None:

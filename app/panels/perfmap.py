@@ -26,6 +26,7 @@ from sim.perfmap import DEFAULT_N
 from sim.robust import Box, sample_box
 from sim.tuning import LOOPS, Specs
 
+from ..offload import interrupter
 from ..views.perfmap import MapView, best_cells, map_view
 from ..worker import LatestWins
 
@@ -61,7 +62,8 @@ class PerfMapPanel:
         self.use = gui.add_button("Set gains to this cell", disabled=True)
         self.run.on_click(lambda _e: self.request())
         self.use.on_click(lambda _e: self._use_cell())
-        self.worker = LatestWins(self._compute, self._show, self._failed, name=name)
+        self.worker = LatestWins(self._compute, self._show, self._failed, name=name,
+                                 interrupt=interrupter(offload, map_view))
 
     def request(self) -> None:
         try:

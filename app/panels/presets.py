@@ -36,6 +36,8 @@ class PresetsPanel:
                                      else "my-tuning")
             self.note = gui.add_text("Note", "")
             self.save = gui.add_button("Save to library", icon=viser.Icon.DEVICE_FLOPPY)
+            self.confirm = gui.add_button_group("Replace the saved preset?",
+                                                ("Overwrite", "Cancel"), visible=False)
             self.download = gui.add_button_group("Download", ("JSON", "ROS 2 YAML", "C header"))
             self.upload = gui.add_upload_button("Upload preset (.json)",
                                                 mime_type="application/json",
@@ -43,6 +45,8 @@ class PresetsPanel:
             self.message = gui.add_html("")
         self.actions.on_click(lambda e: self._library_action(e.target.value))
         self.save.on_click(lambda _e: self._save())
+        self.confirm.on_click(lambda e: self._confirmed(e.target.value))
+        self._pending: str | None = None  # the name a save waits to overwrite
         self.download.on_click(lambda e: self._download(e.target.value))
         self.upload.on_upload(lambda _e: self._uploaded())
 
@@ -63,7 +67,7 @@ class PresetsPanel:
     def _library_action(self, which: str) -> None:
         name = str(self.choice.value)
         try:
-            doc = self.library.read(name)
+            doc = self.library.read_name(name)  # only a name the library lists, no path
         except OmnitunerError as exc:
             self.say(str(exc), error=True)
             return
@@ -75,14 +79,46 @@ class PresetsPanel:
             self.say(f"Comparing against {name} (grey dashed traces, ± in the table).")
 
     def _save(self) -> None:
+        """Save, or ask first when a saved preset of that name would be replaced."""
+        text = str(self.name.value)
         try:
-            path = self.library.save(str(self.name.value), self._config(),
-                                     str(self.note.value), self._metrics())
+            exists = self.library.exists(text) and not self.library.is_builtin(text)
+        except OmnitunerError as exc:
+            self.say(str(exc), error=True)
+            return
+        if exists:
+            self._pending = text.strip()
+            self.confirm.visible = True
+            self.say(f"A saved preset named {self._pending} exists: Overwrite replaces it.",
+                     error=True)
+            return
+        self._write(text)
+
+    def _confirmed(self, which: str) -> None:
+        pending, self._pending = self._pending, None
+        self.confirm.visible = False
+        if which != "Overwrite" or pending is None:
+            self.say("Not saved.")
+            return
+        if str(self.name.value).strip() != pending:  # renamed since: ask again
+            self._save()
+            return
+        self._write(pending)
+
+    def _write(self, name: str) -> None:
+        try:
+            path = self.library.save(name, self._config(), str(self.note.value),
+                                     self._metrics())
         except OmnitunerError as exc:
             self.say(str(exc), error=True)
             return
         self.refresh(select=path.stem)
-        self.say(f"Saved {path.stem} to {path}.")
+        self.say(f"Saved {path.stem} to the library.")
+
+    def refused(self, filename: str, size: int) -> None:
+        """An upload the server refused at its announced size, before receiving it."""
+        self.say(f"{filename}: {size // 1024} kB is over the {MAX_UPLOAD_BYTES // 1024} kB "
+                 "limit for a preset; not received", error=True)
 
     def _download(self, which: str) -> None:
         fmt = {"JSON": "json", "ROS 2 YAML": "yaml", "C header": "c"}[which]

@@ -108,7 +108,11 @@ class TunePanel:
         self.g_buttons.on_click(lambda e: self._guide_action(e.target.value))
         self.a_run.on_click(lambda _e: self._run_auto())
         self.a_choice.on_click(lambda e: self._auto_choice(e.target.value))
-        self.worker = LatestWins(self._tune, self._tuned, self._tune_failed, name=name)
+        from ..jobs import tune_job
+        from ..offload import interrupter
+
+        self.worker = LatestWins(self._tune, self._tuned, self._tune_failed, name=name,
+                                 interrupt=interrupter(hooks.offload, tune_job))
         self.locked: str | None = None  # the loop whose Kd is held at 0
 
     def kd_changed(self, loop: str, value: float) -> None:
@@ -279,11 +283,13 @@ class TunePanel:
         def progress(frac: float, text: str) -> None:
             self.a_progress.value = round(100.0 * frac, 1)
 
-        if sampled is not None and self.s.offload is not None:
-            # many samples per trial: out of the server's process (no progress across it)
-            result = self.s.offload.run(tune, config, specs, loop, None, sampled)
-        else:
-            result = tune(config, specs, loop, progress, sampled)
+        if self.s.offload is not None:
+            # in the session's tuning process: cancelled by a newer run, time-limited
+            from ..jobs import tune_job
+
+            return self.s.offload.run(tune_job, config, specs, loop, sampled,
+                                      progress=progress)
+        result = tune(config, specs, loop, progress, sampled)
         return result, ghost_trials(config, result)
 
     def _tuned(self, request, out) -> None:

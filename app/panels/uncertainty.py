@@ -211,6 +211,9 @@ class EnvelopeRunner:
                  offload=None, name: str = "envelope") -> None:
         import threading
 
+        from sim.robust import robust
+
+        from ..offload import interrupter
         from ..worker import LatestWins
 
         self._build_config, self._box = build_config, box
@@ -219,7 +222,8 @@ class EnvelopeRunner:
         self._timer: threading.Timer | None = None
         self._lock = threading.Lock()
         self.worker = LatestWins(self._compute, lambda _r, out: self._deliver(out),
-                                 lambda _r, exc: self._failed(str(exc)), name=name)
+                                 lambda _r, exc: self._failed(str(exc)), name=name,
+                                 interrupt=interrupter(offload, robust))
 
     def schedule(self, delay: float = ENVELOPE_DELAY) -> None:
         import threading
