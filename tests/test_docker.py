@@ -51,10 +51,13 @@ def env_of(args: str) -> dict[str, str]:
 
 def recipe() -> dict:
     r = {"env": {}, "run": [], "cmd": None, "health": None, "user": None, "expose": [],
-         "from": None, "volume": None, "workdir": None}
+         "from": None, "volume": None, "workdir": None, "entrypoint": None, "order": []}
     for word, args in instructions():
+        r["order"].append((word, args))
         if word == "FROM":
             r["from"] = args
+        elif word == "ENTRYPOINT":
+            r["entrypoint"] = json.loads(args)
         elif word == "ENV":
             r["env"].update(env_of(args))
         elif word == "RUN":
@@ -85,7 +88,23 @@ def test_hadolint_finds_nothing():
 
 def test_the_recipe_promises_what_the_issue_asks():
     r = recipe()
-    assert re.fullmatch(r"python:3\.\d+\.\d+-slim(-\w+)?", r["from"]), r["from"]
+    # pinned by tag and by digest
+    assert re.fullmatch(r"python:3\.\d+\.\d+-slim(-\w+)?@sha256:[0-9a-f]{64}", r["from"]), \
+        r["from"]
+    assert r["entrypoint"] == ["/usr/bin/tini", "--"]  # an init reaps orphans
+    assert any("apt-get install" in run and "tini=" in run for run in r["run"])
+    assert r["env"]["MPLCONFIGDIR"].startswith("/tmp/")
+    assert "OMNITUNER_TOKEN" not in r["env"]  # the image generates one: never a fixed one
+    assert "/healthz" in " ".join(r["health"])
+    # dependencies are installed before any source is copied, the source without them
+    words = [(w, a) for w, a in r["order"] if w in ("COPY", "RUN")]
+    deps = next(i for i, (w, a) in enumerate(words) if w == "RUN" and "constraints.txt" in a)
+    first_source = next(i for i, (w, a) in enumerate(words) if w == "COPY" and
+                        a.split()[0] in ("sim", "app", "static"))
+    assert deps < first_source
+    assert all(w != "COPY" or a.split()[0] in ("constraints.txt", "pyproject.toml")
+               for w, a in words[:deps])
+    assert any("--no-deps" in a for w, a in words[first_source:] if w == "RUN")
     assert r["expose"] == ["8080"] and r["volume"] == [r["env"]["OMNITUNER_PRESETS"]]
     assert r["env"]["OMNITUNER_HOST"] == "0.0.0.0" and r["env"]["OMNITUNER_PORT"] == "8080"
     assert r["user"] and not r["user"].startswith(("0", "root"))
@@ -99,10 +118,9 @@ def test_the_recipe_promises_what_the_issue_asks():
             assert re.fullmatch(r"[A-Za-z0-9_.\-]+==[A-Za-z0-9_.\-+]+", line), line
 
 
-def _pip_install_command(r: dict, app_dir: Path) -> str:
-    run = next(run for run in r["run"] if "pip install" in run)
-    first = run.split("&&")[0].strip()  # user and folder set-up follow; done by hand here
-    return first.replace(r["workdir"], str(app_dir))
+def _pip_install_commands(r: dict, app_dir: Path) -> list[str]:
+    """Every RUN that installs with pip, in order (the user set-up is done by hand)."""
+    return [run.replace(r["workdir"], str(app_dir)) for run in r["run"] if "pip install" in run]
 
 
 def _others_can_run(path: str) -> bool:
@@ -148,10 +166,11 @@ def test_the_image_recipe_replayed_outside_docker():
         env.update({k: v for k, v in r["env"].items()})
         env["PATH"] = f"{venv / 'bin'}:{env['PATH']}"
         env.pop("PIP_NO_CACHE_DIR", None)  # let the replay use the machine's wheel cache
-        install = _pip_install_command(r, app_dir).replace("--no-cache-dir ", "")
-        out = subprocess.run(["bash", "-c", install], cwd=app_dir, env=env,
-                             capture_output=True, text=True)
-        assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+        for install in _pip_install_commands(r, app_dir):
+            install = install.replace("--no-cache-dir ", "")
+            out = subprocess.run(["bash", "-c", install], cwd=app_dir, env=env,
+                                 capture_output=True, text=True)
+            assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
         freeze = subprocess.run([str(venv / "bin" / "pip"), "freeze"], capture_output=True,
                                 text=True, check=True).stdout
         pins = {ln.split("==")[0].lower(): ln for ln in
