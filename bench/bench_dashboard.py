@@ -8,6 +8,11 @@ wrong update is never counted). Then the same with ``--tabs`` tabs open, each ch
 its own gains at once. Reports median and 95th percentile.
 
     python bench/bench_dashboard.py [--changes 30] [--tabs 5] [--json]
+    python bench/bench_dashboard.py --baseline /path/to/other/checkout
+
+With ``--baseline`` the one-tab latency is also measured on the server of another
+checkout (say the commit before a change), one change on each server in turn with the
+same Kp values, so both medians come from the same run and the same machine load.
 """
 
 from __future__ import annotations
@@ -99,6 +104,8 @@ def main() -> int:
     ap.add_argument("--changes", type=int, default=30)
     ap.add_argument("--tabs", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--baseline", default=None, metavar="TREE",
+                    help="also measure the server of the checkout at TREE, interleaved")
     args = ap.parse_args()
     path = chromium_path()
     if path == "":
@@ -109,15 +116,31 @@ def main() -> int:
     kps = [40.0 + 2.5 * i for i in range(args.changes)]
     want = {kp: expected(kp) for kp in kps}
     server = Server()
+    base = Server(tree=args.baseline) if args.baseline else None
     out: dict[str, float | int] = {"changes": args.changes, "tabs": args.tabs}
     try:
         with sync_playwright() as p, chromium(p) as browser:
             ctx = browser.new_context(viewport=VIEWPORT)
             page = open_tab(ctx, server.url)
             measure(page, 61.0, expected(61.0))  # warm up
-            one = [measure(page, kp, want[kp]) for kp in kps]
+            other = None
+            if base is not None:
+                bctx = browser.new_context(viewport=VIEWPORT)
+                other = open_tab(bctx, base.url)
+                measure(other, 61.0, expected(61.0))
+            one, baseline = [], []
+            for kp in kps:  # interleaved: both servers see the same load
+                one.append(measure(page, kp, want[kp]))
+                if other is not None:
+                    baseline.append(measure(other, kp, want[kp]))
             out["one_tab_median_ms"] = statistics.median(one) * 1e3
             out["one_tab_p95_ms"] = pct(one, 0.95) * 1e3
+            if other is not None:
+                out["baseline_one_tab_median_ms"] = statistics.median(baseline) * 1e3
+                out["baseline_one_tab_p95_ms"] = pct(baseline, 0.95) * 1e3
+                bctx.close()
+                base.stop()
+                base = None
             ctx.close()
 
             # N tabs, each in its own browser context (its own renderer), changing at once
@@ -139,6 +162,8 @@ def main() -> int:
             browser.close()
     finally:
         server.stop()
+        if base is not None:
+            base.stop()
     if args.json:
         print(json.dumps(out))
     else:
@@ -147,6 +172,10 @@ def main() -> int:
               f"{out['one_tab_p95_ms']:6.1f} ms   (targets 100 / 200 ms)")
         print(f"  {args.tabs} tabs: median {out['many_tabs_median_ms']:6.1f} ms   p95 "
               f"{out['many_tabs_p95_ms']:6.1f} ms   (all tabs changing at once)")
+        if "baseline_one_tab_median_ms" in out:
+            print(f"  1 tab on {args.baseline}: median {out['baseline_one_tab_median_ms']:6.1f}"
+                  f" ms   p95 {out['baseline_one_tab_p95_ms']:6.1f} ms   (same run, "
+                  "interleaved)")
     return 0
 
 

@@ -103,11 +103,15 @@ class Lines:
 class Server:
     """``omnituner serve`` on a free port, started and waited for."""
 
-    def __init__(self, *args: str, env: dict[str, str] | None = None) -> None:
+    def __init__(self, *args: str, env: dict[str, str] | None = None,
+                 tree: str | None = None) -> None:
+        """``tree``: serve the checkout at that path instead of this one (benchmarks)."""
         self.port = free_port()
+        if tree is not None:
+            env = dict(env if env is not None else os.environ, PYTHONPATH=str(tree))
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app.cli", "serve", "--port", str(self.port), *args],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=tree)
         self.lines = Lines(self.proc.stdout)
         m = self.lines.wait_for(r"omnituner dashboard: (http://\S+)", START_TIMEOUT)
         if m is None:
