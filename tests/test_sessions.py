@@ -121,7 +121,7 @@ def test_a_change_as_soon_as_the_first_metrics_arrive(server):
         early_change(server.url, want)
     assert server.proc.poll() is None
     assert server.stop() == 0
-    out = server.proc.stdout.read()
+    out = server.lines.rest(5.0)
     assert "Traceback" not in out and "Error" not in out, out[-3000:]
 
 
