@@ -215,7 +215,7 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child
         pass
 
 
-def _child(conn, parent_pid: int) -> None:  # pragma: no cover - runs in the child
+def _runner_child(conn, parent_pid: int) -> None:  # pragma: no cover - runs in the child
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops its children itself
     with contextlib.suppress(OSError):
@@ -273,7 +273,7 @@ class JobRunner:
             _discard(proc, conn)
         ctx = _mp()
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_child, args=(child, os.getpid()), daemon=True,
+        proc = ctx.Process(target=_runner_child, args=(child, os.getpid()), daemon=True,
                            name=f"omnituner-{self.name}")
         proc.start()
         child.close()

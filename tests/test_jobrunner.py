@@ -105,3 +105,25 @@ def _wait(predicate, timeout: float) -> bool:
             return False
         time.sleep(0.01)
     return True
+
+
+def spin_fit(seconds: float, progress) -> float:
+    progress(0.0, "started")
+    return spin(seconds)
+
+
+def test_a_fit_past_its_time_limit_is_stopped_and_said():
+    from app.jobs import ProgressJob
+
+    errors: list[str] = []
+    started = threading.Event()
+    job = ProgressJob(lambda f, t: started.set(), lambda r: None, errors.append,
+                      name="fit", time_limit=1.0)
+    try:
+        job.start(spin_fit, 60.0)
+        assert started.wait(30)
+        assert _wait(lambda: bool(errors), 30)
+        assert "time limit of 1 s" in errors[0]
+        assert _wait(lambda: not job.running, 5)
+    finally:
+        job.close()

@@ -18,7 +18,7 @@ import pytest
 from viser import _messages as m
 
 from sim import load_preset, simulate, with_gains
-from tests.browser.conftest import Server
+from tests.support.browser import Server
 from tests.rawclient import Tab, camera, encode, open_ws
 
 KP = "Position Kp [V/m]"
