@@ -18,8 +18,8 @@ import pytest
 from viser import _messages as m
 
 from sim import load_preset, simulate, with_gains
-from tests.support.browser import Server
 from tests.rawclient import Tab, camera, encode, open_ws
+from tests.support.browser import Server
 
 KP = "Position Kp [V/m]"
 
