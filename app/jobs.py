@@ -302,37 +302,16 @@ class JobRunner:
         keep = False
         try:
             conn.send((fn, args, progress is not None))
-            deadline = time.monotonic() + self.time_limit
+
             def stale() -> bool:
                 return self._generation != generation or (
                     ticket is not None and ticket < self._floor)
 
-            while True:
-                if stale():
-                    raise JobCancelled(f"{self.name}: replaced by a newer request")
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise JobTimeout(f"{self.name} stopped: it ran past its time limit of "
-                                     f"{self.time_limit:g} s")
-                try:
-                    message = conn.recv() if conn.poll(min(POLL, left)) else None
-                except (EOFError, OSError):
-                    if stale():
-                        raise JobCancelled(f"{self.name}: replaced by a newer request") \
-                            from None
-                    proc.join(1)
-                    raise OmnitunerError(f"{self.name}: the job process ended unexpectedly "
-                                         f"(exit code {proc.exitcode})") from None
-                if message is None:
-                    continue
-                if message[0] == "progress":
-                    if progress is not None:
-                        progress(message[1], message[2])
-                    continue
-                keep = True
-                if message[0] == "error":
-                    raise message[1]
-                return message[1]
+            kind, value = self._wait(proc, conn, stale, progress)
+            keep = True  # the child answered: it can take the next job
+            if kind == "error":
+                raise value
+            return value
         finally:
             with self._lock:
                 self._busy, self._ticket = None, None
@@ -341,6 +320,34 @@ class JobRunner:
                     self._idle = (proc, conn)
                 else:
                     _discard(proc, conn)
+
+    def _wait(self, proc, conn, stale: Callable[[], bool],
+              progress: Callable[[float, str], None] | None) -> tuple[str, Any]:
+        """The child's answer, ("done", result) or ("error", exception), passing its
+        progress on; JobCancelled once ``stale()``, JobTimeout past the limit."""
+        deadline = time.monotonic() + self.time_limit
+        while True:
+            if stale():
+                raise JobCancelled(f"{self.name}: replaced by a newer request")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise JobTimeout(f"{self.name} stopped: it ran past its time limit of "
+                                 f"{self.time_limit:g} s")
+            try:
+                message = conn.recv() if conn.poll(min(POLL, left)) else None
+            except (EOFError, OSError):
+                if stale():
+                    raise JobCancelled(f"{self.name}: replaced by a newer request") from None
+                proc.join(1)
+                raise OmnitunerError(f"{self.name}: the job process ended unexpectedly "
+                                     f"(exit code {proc.exitcode})") from None
+            if message is None:
+                continue
+            if message[0] == "progress":
+                if progress is not None:
+                    progress(message[1], message[2])
+                continue
+            return message[0], message[1]
 
     def cancel(self, below: int | None = None) -> None:
         """Stop the running job at once (its :meth:`run` raises JobCancelled).

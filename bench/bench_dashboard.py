@@ -99,6 +99,34 @@ def pct(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, max(0, round(q * (len(s) - 1))))]
 
 
+def one_tab(browser, server, base, kps: list[float], want: dict[float, str]) -> dict:
+    """One tab's latencies; with ``base``, a tab on that server too, interleaved (and
+    ``base`` stopped afterwards)."""
+    out: dict[str, float] = {}
+    ctx = browser.new_context(viewport=VIEWPORT)
+    page = open_tab(ctx, server.url)
+    measure(page, 61.0, expected(61.0))  # warm up
+    other = bctx = None
+    if base is not None:
+        bctx = browser.new_context(viewport=VIEWPORT)
+        other = open_tab(bctx, base.url)
+        measure(other, 61.0, expected(61.0))
+    one, baseline = [], []
+    for kp in kps:  # interleaved: both servers see the same load
+        one.append(measure(page, kp, want[kp]))
+        if other is not None:
+            baseline.append(measure(other, kp, want[kp]))
+    out["one_tab_median_ms"] = statistics.median(one) * 1e3
+    out["one_tab_p95_ms"] = pct(one, 0.95) * 1e3
+    if bctx is not None:
+        out["baseline_one_tab_median_ms"] = statistics.median(baseline) * 1e3
+        out["baseline_one_tab_p95_ms"] = pct(baseline, 0.95) * 1e3
+        bctx.close()
+        base.stop()
+    ctx.close()
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--changes", type=int, default=30)
@@ -120,28 +148,8 @@ def main() -> int:
     out: dict[str, float | int] = {"changes": args.changes, "tabs": args.tabs}
     try:
         with sync_playwright() as p, chromium(p) as browser:
-            ctx = browser.new_context(viewport=VIEWPORT)
-            page = open_tab(ctx, server.url)
-            measure(page, 61.0, expected(61.0))  # warm up
-            other = None
-            if base is not None:
-                bctx = browser.new_context(viewport=VIEWPORT)
-                other = open_tab(bctx, base.url)
-                measure(other, 61.0, expected(61.0))
-            one, baseline = [], []
-            for kp in kps:  # interleaved: both servers see the same load
-                one.append(measure(page, kp, want[kp]))
-                if other is not None:
-                    baseline.append(measure(other, kp, want[kp]))
-            out["one_tab_median_ms"] = statistics.median(one) * 1e3
-            out["one_tab_p95_ms"] = pct(one, 0.95) * 1e3
-            if other is not None:
-                out["baseline_one_tab_median_ms"] = statistics.median(baseline) * 1e3
-                out["baseline_one_tab_p95_ms"] = pct(baseline, 0.95) * 1e3
-                bctx.close()
-                base.stop()
-                base = None
-            ctx.close()
+            out.update(one_tab(browser, server, base, kps, want))
+            base = None  # one_tab stopped it
 
             # N tabs, each in its own browser context (its own renderer), changing at once
             pages = []

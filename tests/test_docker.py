@@ -141,6 +141,18 @@ def image_python(r: dict) -> str:
     return sys.executable
 
 
+def _assert_pinned(venv: Path, app_dir: Path) -> None:
+    """Every package the replay installed that constraints.txt pins is at its pin."""
+    freeze = subprocess.run([str(venv / "bin" / "pip"), "freeze"], capture_output=True,
+                            text=True, check=True).stdout
+    pins = {ln.split("==")[0].lower(): ln for ln in
+            (app_dir / "constraints.txt").read_text().splitlines() if "==" in ln}
+    for line in freeze.splitlines():
+        name = line.split("==")[0].lower()
+        if name in pins:
+            assert line == pins[name], f"{line} is not the pinned {pins[name]}"
+
+
 def test_the_image_recipe_replayed_outside_docker():
     r = recipe()
     base = Path(tempfile.mkdtemp(prefix="omnituner-recipe-"))
@@ -171,14 +183,7 @@ def test_the_image_recipe_replayed_outside_docker():
             out = subprocess.run(["bash", "-c", install], cwd=app_dir, env=env,
                                  capture_output=True, text=True)
             assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-        freeze = subprocess.run([str(venv / "bin" / "pip"), "freeze"], capture_output=True,
-                                text=True, check=True).stdout
-        pins = {ln.split("==")[0].lower(): ln for ln in
-                (app_dir / "constraints.txt").read_text().splitlines() if "==" in ln}
-        for line in freeze.splitlines():
-            name = line.split("==")[0].lower()
-            if name in pins:
-                assert line == pins[name], f"{line} is not the pinned {pins[name]}"
+        _assert_pinned(venv, app_dir)
         # the volume, owned by the unprivileged user
         presets = base / "data" / "presets"
         presets.mkdir(parents=True)
