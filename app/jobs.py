@@ -1,14 +1,7 @@
-"""Jobs in child processes: the Robot data fit (:class:`ProgressJob`) and each
-session's cancellable, time-limited jobs (:class:`JobRunner`).
+"""Each session's cancellable, time-limited jobs in child processes (:class:`JobRunner`).
 
 A fit, an analysis, a tuning run or a heavy simulation holds the GIL for a second or
 more; in a thread of the server it would stall every other session's updates.
-
-:class:`ProgressJob` runs one fit in a spawned, lower-priority child. The child calls
-``fn(*args, progress=report)``; each report and the result come back over a pipe, read
-by one thread of the server that hands them to the callbacks. Starting a job while one
-runs cancels the running one (the newest request wins); a job past its time limit is
-killed and reported; :meth:`ProgressJob.close` ends it with the session.
 
 :class:`JobRunner` runs one kind of job for one session at a time in its own child;
 :meth:`JobRunner.cancel` (a newer request of the same kind, or the tab closing) kills
@@ -29,154 +22,17 @@ import os
 import signal
 import threading
 import time
-import traceback
 from collections.abc import Callable
 from typing import Any
 
 from sim.errors import OmnitunerError
-
-_CTX = multiprocessing.get_context("spawn")
-#: Time limit of a fit [s]: a ProgressJob still running then is killed and reported.
-FIT_LIMIT = 300.0
-
-
-def _child(conn, fn: Callable[..., Any], args: tuple) -> None:  # pragma: no cover - child
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops its children itself
-    with contextlib.suppress(OSError):
-        os.nice(10)
-    def report(fraction: float, text: str) -> None:
-        conn.send(("progress", float(fraction), str(text)))
-
-    try:
-        result = fn(*args, progress=report)
-    except OmnitunerError as exc:
-        conn.send(("error", str(exc)))
-    except Exception as exc:
-        conn.send(("error", f"{exc.__class__.__name__}: {exc}"))
-    else:
-        conn.send(("done", result))
-    finally:
-        conn.close()
-
-
-class ProgressJob:
-    """At most one child process at a time; callbacks run on a reader thread."""
-
-    def __init__(self, on_progress: Callable[[float, str], None],
-                 on_done: Callable[[Any], None], on_error: Callable[[str], None],
-                 name: str = "job", time_limit: float = FIT_LIMIT) -> None:
-        self._on_progress, self._on_done, self._on_error = on_progress, on_done, on_error
-        self._name = name
-        self.time_limit = time_limit
-        self._timer: threading.Timer | None = None
-        self._lock = threading.Lock()
-        self._proc = None
-        self._generation = 0
-        self._closed = False
-
-    @property
-    def running(self) -> bool:
-        with self._lock:
-            return self._proc is not None and self._proc.is_alive()
-
-    def start(self, fn: Callable[..., Any], *args: Any) -> None:
-        """Run ``fn(*args, progress=...)`` in a new child, cancelling the running one."""
-        with self._lock:
-            if self._closed:
-                return
-            self._stop_locked()
-            self._generation += 1
-            gen = self._generation
-            recv, send = _CTX.Pipe(duplex=False)
-            proc = _CTX.Process(target=_child, args=(send, fn, args), daemon=True,
-                                name=self._name)
-            proc.start()
-            send.close()  # the child holds the only writer: EOF when it ends
-            self._proc = proc
-        threading.Thread(target=self._read, args=(recv, proc, gen), daemon=True,
-                         name=f"{self._name}-reader").start()
-        timer = threading.Timer(self.time_limit, self._expire, args=(proc, gen))
-        timer.daemon = True
-        with self._lock:
-            old, self._timer = self._timer, timer
-        if old is not None:
-            old.cancel()
-        timer.start()
-
-    def _expire(self, proc, gen: int) -> None:
-        """The job's time limit has passed: kill it if it is still the running one."""
-        with self._lock:
-            if gen != self._generation or self._closed or not proc.is_alive():
-                return
-            self._generation += 1  # its reader drains quietly; the error is reported here
-            self._stop_locked()
-        self._on_error(f"the {self._name} stopped: it ran past its time limit of "
-                       f"{self.time_limit:g} s")
-
-    def cancel(self) -> None:
-        with self._lock:
-            self._generation += 1
-            self._stop_locked()
-
-    def close(self) -> None:
-        with self._lock:
-            self._closed = True
-            self._generation += 1
-            self._stop_locked()
-
-    def _stop_locked(self) -> None:
-        proc, self._proc = self._proc, None
-        if proc is not None and proc.is_alive():
-            proc.terminate()
-            proc.join(2.0)
-            if proc.is_alive():  # pragma: no cover - a child that ignores SIGTERM
-                proc.kill()
-
-    def _current(self, gen: int) -> bool:
-        with self._lock:
-            return gen == self._generation and not self._closed
-
-    def _read(self, conn, proc, gen: int) -> None:
-        finished = False
-        try:
-            while True:
-                try:
-                    msg = conn.recv()
-                except (EOFError, OSError):
-                    break
-                if not self._current(gen):
-                    continue  # a cancelled job: drain quietly
-                try:
-                    if msg[0] == "progress":
-                        self._on_progress(msg[1], msg[2])
-                    elif msg[0] == "done":
-                        finished = True
-                        self._on_done(msg[1])
-                    else:
-                        finished = True
-                        self._on_error(msg[1])
-                except Exception:  # pragma: no cover - a closed client, say
-                    traceback.print_exc()
-        finally:
-            conn.close()
-            proc.join(5.0)
-            if not finished and self._current(gen):
-                self._on_error(f"the {self._name} process ended unexpectedly "
-                               f"(exit code {proc.exitcode})")
-            with self._lock:
-                if self._proc is proc:
-                    self._proc = None
-                    if self._timer is not None:  # done: no time limit to watch
-                        self._timer.cancel()
-                        self._timer = None
-
 
 #: An idle job process exits after this long without a job [s].
 IDLE_EXIT = 30.0
 #: How often a waiting runner looks for cancellation [s].
 POLL = 0.05
 #: Modules the fork server imports once for every child.
-PRELOAD = ["sim.simulate", "sim.analysis", "sim.tuning", "numpy", "scipy.linalg"]
+PRELOAD = ["sim.simulate", "sim.analysis", "sim.tuning", "sim.identify", "numpy", "scipy.linalg"]
 
 _context_lock = threading.Lock()
 _context = None
@@ -396,6 +252,13 @@ def tune_job(config, specs, loop, sampled, progress):
     return result, ghost_trials(config, result)
 
 
+def fit_job(log, config, keys, progress=None):
+    """The Robot data folder's job: :func:`sim.identify.identify` of ``keys`` to ``log``."""
+    from sim.identify import identify
+
+    return identify(log, config, keys, progress=progress)
+
+
 def simulate_job(config):
     """A simulation too heavy for the server's own threads."""
     from sim.simulate import simulate
@@ -414,7 +277,7 @@ def kill_all() -> None:
     """SIGKILL every job process still alive (the server's last act)."""
     with _live_lock:
         procs = list(_live)
-    procs += multiprocessing.active_children()  # ProgressJob's, and any other
+    procs += multiprocessing.active_children()  # any other child left
     for p in procs:
         with contextlib.suppress(Exception):
             p.kill()

@@ -159,7 +159,9 @@ class TuningSession:
         self._identified: dict[str, tuple] = {}  # key -> (handle, label, value)
         self.robot_data = RobotDataPanel(gui, self.build_config, self._show_log,
                                          self._accept_identified,
-                                         name=f"fit-{client.client_id}")
+                                         name=f"fit-{client.client_id}",
+                                         offload=self.offload if isinstance(
+                                             self.offload, Offloader) else None)
         for key, handle in self._identifiable_handles().items():
             handle.on_update(lambda _e, key=key: self._unmark_if_changed(key))
         self.path = PathPanel(gui, self.changed)

@@ -9,7 +9,7 @@ import pytest
 from app.panels.frequency import frequency_job
 from app.panels.limit import limit_config, limit_key
 from app.views.figures import xy_image
-from app.views.plots import axis_plot, bode_plots, tracking_error_plot
+from app.views.plots import AXIS_SCALE, axis_plot, bode_plots, tracking_error_plot
 from app.views.tables import tracking_table
 from sim import simulate, with_gains
 from sim.frequency import bode
@@ -24,7 +24,7 @@ def test_the_time_optimal_ghost_reaches_the_target_at_t_min_and_stays():
     for j, axis in enumerate(("x", "y", "theta")):
         p = axis_plot(r, axis, optimal=opt)
         (i,) = [k for k, s in enumerate(p.series) if s["label"] == "time-optimal"]
-        ghost = p.data[i]
+        ghost = p.data[i] / AXIS_SCALE[axis]  # the page shows θ in degrees
         assert np.all(np.isfinite(ghost))
         after = r.t >= opt.t_min
         np.testing.assert_allclose(ghost[after], opt.pose[-1, j])

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -107,23 +108,25 @@ def _wait(predicate, timeout: float) -> bool:
     return True
 
 
-def spin_fit(seconds: float, progress) -> float:
-    progress(0.0, "started")
-    return spin(seconds)
+def test_the_fit_runs_in_a_job_process_with_its_progress_and_time_limit():
+    """The Robot data folder's fit goes through the session's Offloader like every job:
+    the same result as in this process, progress reported, the fit's own time limit."""
+    from app.jobs import fit_job
+    from app.offload import LIMITS, Offloader
+    from sim.identify import identify
+    from sim.robotlog import read_log
 
-
-def test_a_fit_past_its_time_limit_is_stopped_and_said():
-    from app.jobs import ProgressJob
-
-    errors: list[str] = []
-    started = threading.Event()
-    job = ProgressJob(lambda f, t: started.set(), lambda r: None, errors.append,
-                      name="fit", time_limit=1.0)
+    config = load_preset("robopersia-2005")
+    log = read_log(Path(__file__).resolve().parent.parent / "static" / "example-log.csv",
+                   config.controller.rate_hz)
+    keys = ("motor.alpha", "motor.beta", "plant.camera_latency")
+    seen: list[float] = []
+    off = Offloader("test")
     try:
-        job.start(spin_fit, 60.0)
-        assert started.wait(30)
-        assert _wait(lambda: bool(errors), 30)
-        assert "time limit of 1 s" in errors[0]
-        assert _wait(lambda: not job.running, 5)
+        out = off.run(fit_job, log, config, keys, progress=lambda f, t: seen.append(f))
+        assert off.runner("fit_job").time_limit == LIMITS["fit_job"] == 300.0
     finally:
-        job.close()
+        off.close()
+    here = identify(log, config, keys)
+    assert out.fitted["motor.alpha"].value == here.fitted["motor.alpha"].value
+    assert seen and seen[-1] == 1.0

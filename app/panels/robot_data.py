@@ -2,8 +2,9 @@
 
 Upload a CSV or a zipped rosbag2 folder (size-limited); for a bag, choose the pose
 topic and optionally a voltage topic. The session draws the logged trace on the
-response plots. **Fit** runs :func:`sim.identify.identify` in a child process
-(:class:`app.jobs.ProgressJob`) with a progress bar, so the page stays responsive;
+response plots. **Fit** runs :func:`sim.identify.identify` in the session's job
+process for fits (:class:`app.offload.Offloader`) with a progress bar, so the page
+stays responsive; a new fit, another log or a closed tab stops the running one;
 the result shows values ± std with 95 % intervals and the rms before → after, and
 **Accept** hands the determined values to the session, which puts them into the
 Motor, Robot and Plant folders marked as identified.
@@ -24,10 +25,12 @@ import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
-from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult, identify
+from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult
 from sim.robotlog import POSE_TYPES, VOLTAGE_TYPE, RobotLog, bag_topics, read_log
 
-from ..jobs import ProgressJob
+from ..jobs import JobCancelled, fit_job
+from ..offload import Offloader, interrupter
+from ..worker import LatestWins
 
 #: Largest log upload accepted [bytes] (a CSV or a zipped bag).
 MAX_UPLOAD_BYTES = 20 * 1024 * 1024
@@ -37,11 +40,6 @@ ACCEPT = ".csv,.zip,text/csv,application/zip"
 LABELS = {"motor.alpha": "α", "motor.beta": "β", "robot.mass": "mass m",
           "robot.inertia": "inertia J", "plant.camera_latency": "camera latency"}
 _AXIS = {"x": (1000.0, "mm"), "y": (1000.0, "mm"), "theta": (1.0, "rad")}
-
-
-def _fit_job(log: RobotLog, config: Config, keys: tuple[str, ...], progress=None):
-    """What the child process runs (a top-level function: it is pickled by name)."""
-    return identify(log, config, keys, progress=progress)
 
 
 class RobotDataPanel:
@@ -55,8 +53,9 @@ class RobotDataPanel:
     def __init__(self, gui, build_config: Callable[[], Config],
                  show_log: Callable[[RobotLog | None], None],
                  accept: Callable[[dict[str, float], IdentifyResult, str], None],
-                 name: str = "fit") -> None:
+                 name: str = "fit", offload: Offloader | None = None) -> None:
         self._config, self._show_log, self._accept = build_config, show_log, accept
+        self._offload = offload  # None: fit in the worker's thread (unit tests)
         self._lock = threading.Lock()
         self._dir = Path(tempfile.mkdtemp(prefix="omnituner-log-"))
         self._path: Path | None = None
@@ -91,7 +90,9 @@ class RobotDataPanel:
         self.fit.on_click(lambda _e: self._start_fit())
         self.accept_button.on_click(lambda _e: self._accept_result())
         self.clear.on_click(lambda _e: self._remove())
-        self.job = ProgressJob(self._progress, self._done, self._failed, name=name)
+        self.worker = LatestWins(self._fit, self._done, self._failed, name=name,
+                                 interrupt=interrupter(offload, fit_job))
+        self._fit_seq = 0  # the newest fit asked for; older results are dropped
 
     # -- messages ----------------------------------------------------------------------
     def _say(self, text: str, error: bool = False) -> None:
@@ -153,7 +154,7 @@ class RobotDataPanel:
         with self._lock:
             if self._reading or self._path is None:
                 return
-        self.job.cancel()  # a fit of the previous log must not land on this one
+        self._cancel_fit()  # a fit of the previous log must not land on this one
         self.progress.visible = False
         path = self._path
         bag = path.suffix == ".zip"
@@ -187,7 +188,7 @@ class RobotDataPanel:
         self._show_log(None)
 
     def _remove(self) -> None:
-        self.job.cancel()
+        self._cancel_fit()
         self.log, self.result, self._path = None, None, None
         self.topic.visible = self.voltage_topic.visible = False
         self.progress.visible = False
@@ -217,18 +218,45 @@ class RobotDataPanel:
         self.progress.value = 2.0
         self.progress.visible = True
         self.report.content = '<div id="ot-fit-running">Fitting… (in a separate process)</div>'
-        self.job.start(_fit_job, log, config, keys)
+        with self._lock:
+            self._fit_seq += 1
+            seq = self._fit_seq
+        self.worker.submit((seq, log, config, keys))
+
+    def _cancel_fit(self) -> None:
+        with self._lock:
+            self._fit_seq += 1  # whatever is running or waiting is now stale
+        if self._offload is not None:
+            self._offload.cancel(fit_job)
+
+    def _stale(self, seq: int) -> bool:
+        with self._lock:
+            return seq != self._fit_seq
+
+    def _fit(self, request) -> IdentifyResult:
+        seq, log, config, keys = request
+        if self._stale(seq):
+            raise JobCancelled("replaced by a newer request")
+        if self._offload is None:
+            return fit_job(log, config, keys, progress=self._progress)
+        return self._offload.run(fit_job, log, config, keys, progress=self._progress)
 
     def _progress(self, fraction: float, text: str) -> None:
         self.progress.value = max(2.0, min(100.0, 100.0 * fraction))
 
-    def _done(self, result: IdentifyResult) -> None:
+    def _done(self, request, result: IdentifyResult) -> None:
+        if self._stale(request[0]):
+            return
         self.result = result
         self.progress.visible = False
         self.report.content = result_html(result)
         self.accept_button.disabled = not result.fitted_values()
 
-    def _failed(self, message: str) -> None:
+    def _failed(self, request, exc: BaseException) -> None:
+        if isinstance(exc, JobCancelled) or self._stale(request[0]):
+            return  # a newer fit, another log or a closed tab stopped it
+        message = str(exc) if isinstance(exc, OmnitunerError) else \
+            f"the fit failed: {exc.__class__.__name__}: {exc}"
         self.progress.visible = False
         self.report.content = _error_html(message)
 
@@ -240,7 +268,8 @@ class RobotDataPanel:
         self.accept_button.disabled = True
 
     def close(self) -> None:
-        self.job.close()
+        self._cancel_fit()
+        self.worker.close()
         shutil.rmtree(self._dir, ignore_errors=True)
 
 
