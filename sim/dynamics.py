@@ -17,6 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .config import Config
+from .errors import ConfigError
 from .kinematics import p_hat, symmetric_damping
 
 
@@ -34,9 +35,9 @@ def world_accel(config: Config, q: np.ndarray, qdot: np.ndarray, U: np.ndarray,
         return (m.alpha * P.T @ U - damping) / M
     if model == "printed":
         if P.shape[0] != 3:
-            raise ValueError("eq. (23) as printed needs exactly 3 wheels")
+            raise ConfigError("eq. (23) as printed needs exactly 3 wheels")
         return (m.alpha * P @ U - damping) / M
-    raise ValueError(f"unknown model {model!r}")
+    raise ConfigError(f"plant.model must be one of exact, paper, pymunk (got {model!r})")
 
 
 class SolveIvpPlant:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Config
+from .errors import ConfigError
 from .linear import (
     MAP_RANGE,
     Margins,
@@ -183,7 +184,7 @@ def root_locus(config: Config, loop: str = "position", kp_max: float | None = No
                plant: tuple[np.ndarray, np.ndarray] | None = None) -> RootLocus:
     """Closed-loop poles as ``loop``'s Kp runs over [0, kp_max] with its Kd fixed."""
     if loop not in ("position", "heading"):
-        raise ValueError("loop must be position or heading")
+        raise ConfigError(f"loop must be position or heading (got {loop!r})")
     c = config.controller
     g = getattr(c, loop)
     kp_max = kp_max or max(MAP_RANGE[loop][0], 1.2 * g.kp)

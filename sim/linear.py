@@ -24,6 +24,7 @@ import numpy as np
 
 from ._backend import wrap_angle
 from .config import Config
+from .errors import ConfigError
 from .kinematics import damping_compensation, mapping_matrix, p_hat, symmetric_damping
 from .limits import gain_limits
 
@@ -123,15 +124,21 @@ def loop_parts(config: Config, theta: float | None = None,
     return LoopParts(A0, Akp, Akd, T)
 
 
+def _closed(parts: LoopParts, c) -> np.ndarray:
+    """A_cl = A0 + Σ over both loops of kp Akp + kd Akd, at the controller's gains."""
+    A = parts.A0.copy()
+    for loop in ("position", "heading"):
+        g = getattr(c, loop)
+        A += g.kp * parts.Akp[loop] + g.kd * parts.Akd[loop]
+    return A
+
+
 def closed_loop_matrix(config: Config, theta: float | None = None, alpha_scale: float = 1.0,
                        latency: int | None = None,
                        plant: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """A_cl of the sampled closed loop, both loops (see :func:`loop_parts`)."""
     parts = loop_parts(config, theta, alpha_scale=alpha_scale, latency=latency, plant=plant)
-    c = config.controller
-    return (parts.A0 + c.position.kp * parts.Akp["position"] + c.position.kd *
-            parts.Akd["position"] + c.heading.kp * parts.Akp["heading"] + c.heading.kd *
-            parts.Akd["heading"])
+    return _closed(parts, config.controller)
 
 
 @dataclass(frozen=True)
@@ -221,10 +228,7 @@ class LoopTransfer:
 def loop_transfer(config: Config) -> LoopTransfer:
     """The position loop's transfer, broken at world-x F (see :class:`LoopTransfer`)."""
     c = config.controller
-    parts = loop_parts(config, open_x=True)
-    A = (parts.A0 + c.position.kp * parts.Akp["position"] + c.position.kd *
-         parts.Akd["position"] + c.heading.kp * parts.Akp["heading"] + c.heading.kd *
-         parts.Akd["heading"])
+    A = _closed(loop_parts(config, open_x=True), c)
     n = A.shape[0]
     theta = config.step.target[2]
     _, Bd = discrete_plant(config, theta)
@@ -455,7 +459,7 @@ def stability_map(config: Config, loop: str = "position", kp_max: float | None =
                   kd_max: float | None = None, n: int = 60) -> StabilityMap:
     """The sampled closed loop's spectral radius on an n x n grid of (kp, kd)."""
     if loop not in ("position", "heading"):
-        raise ValueError("loop must be position or heading")
+        raise ConfigError(f"loop must be position or heading (got {loop!r})")
     c = config.controller
     kp_range, kd_range = gain_limits(loop)
     kp_max = kp_max or kp_range.hi

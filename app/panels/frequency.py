@@ -14,6 +14,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 import numpy as np
+from viser import uplot
 
 from sim.config import Config
 from sim.errors import OmnitunerError
@@ -68,13 +69,13 @@ class FrequencyPanel:
                                  interrupt=interrupter(offload, frequency_job))
 
     @staticmethod
-    def _axes(label: str) -> tuple:
-        return ({"label": "ω [rad/s]"}, {"label": label})
+    def _axes(label: str) -> tuple[uplot.Series, ...]:
+        return (uplot.Series(label="ω [rad/s]"), uplot.Series(label=label))
 
     @staticmethod
     def _empty(w: np.ndarray):
         z = np.zeros_like(w)
-        series = ({"label": "ω [rad/s]"}, {"label": "…", "stroke": "#1f77b4"})
+        series = (uplot.Series(label="ω [rad/s]"), uplot.Series(label="…", stroke="#1f77b4"))
         return ((w, z), series), ((w, z), series)
 
     def schedule(self, delay: float = FREQUENCY_DELAY) -> None:

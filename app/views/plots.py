@@ -19,7 +19,8 @@ from sim.config import RobotConfig
 from sim.limits import LIMITS
 from sim.metrics import effective_target
 from sim.robust import AxisEnvelope
-from sim.runout import runout_formula, runout_mm
+from sim.runout import runout_formula
+from sim.runout import runout_table as sim_runout_table
 from sim.simulate import SimResult
 from sim.tuning import Ghost, Specs
 
@@ -196,10 +197,10 @@ def voltage_plot(result: SimResult) -> PlotData:
         for i in range(n):
             idx = tuple(int(k) for k in np.nonzero(result.traction.slip[:, i])[0])
             color = WHEEL_COLORS[i % 6]
-            series.append({"label": f"wheel {i + 1} slips", "stroke": color, "width": 0,
-                           "show": bool(idx),
-                           "points": {"show": True, "size": 7, "fill": color,
-                                      "stroke": color, "filter": idx}})
+            series.append(uplot.Series(
+                label=f"wheel {i + 1} slips", stroke=color, width=0, show=bool(idx),
+                points=uplot.Series_Points(show=True, size=7, fill=color, stroke=color,
+                                           filter=idx)))
             data.append(result.u[:, i])
     return PlotData(tuple(data), tuple(series))
 
@@ -207,10 +208,8 @@ def voltage_plot(result: SimResult) -> PlotData:
 def runout_table(robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
     """Roller counts that leave room for a roller, and the true run-out [mm] for each
     (the paper's formula where it applies, the hub in the gap beyond)."""
-    counts = [k for k in ROLLER_RANGE
-              if math.pi / k - robot.half_gap_mm / robot.wheel_radius_mm > 0]
-    values = [runout_mm(robot.wheel_radius_mm, k, robot.half_gap_mm) for k in counts]
-    return np.array(counts, dtype=float), np.array(values)
+    rows = sim_runout_table(robot.wheel_radius_mm, ROLLER_RANGE, robot.half_gap_mm)
+    return (np.array([n for n, _ in rows], dtype=float), np.array([v for _, v in rows]))
 
 
 def runout_formula_table(robot: RobotConfig, counts: np.ndarray) -> np.ndarray:
