@@ -85,18 +85,21 @@ class PDController:
                 self.prev = z
         px, py, pt = self.prev
         inv_t = 1.0 / self.T
+        # the error's rate of change (eq. 31's backward difference) [m/s, m/s, rad/s]
         if self.on_error:
-            dx, dy, dt = (ex - px) * inv_t, (ey - py) * inv_t, wrap(b, et - pt) * inv_t
+            rate_x, rate_y = (ex - px) * inv_t, (ey - py) * inv_t
+            rate_theta = wrap(b, et - pt) * inv_t
             self.prev = (ex, ey, et)
         else:
-            dx, dy, dt = -(zx - px) * inv_t, -(zy - py) * inv_t, -wrap(b, zt - pt) * inv_t
+            rate_x, rate_y = -(zx - px) * inv_t, -(zy - py) * inv_t
+            rate_theta = -wrap(b, zt - pt) * inv_t
             self.prev = z
-        fx = self.kp * ex + self.kd * dx
-        fy = self.kp * ey + self.kd * dy
+        fx = self.kp * ex + self.kd * rate_x
+        fy = self.kp * ey + self.kd * rate_y
         norm = b.hypot(fx, fy)
         scale = self.lim / b.maximum(norm, self.lim)  # 1 inside the limit
         fx, fy = fx * scale, fy * scale
-        w_t = clip(b, self.kp_h * et + self.kd_h * dt, -self.lim_h, self.lim_h)
+        w_t = clip(b, self.kp_h * et + self.kd_h * rate_theta, -self.lim_h, self.lim_h)
         c, s = b.cos(zt), b.sin(zt)
         fbx, fby = c * fx + s * fy, -s * fx + c * fy  # F in the body frame
         u = [w[0] * fbx + w[1] * fby + w[2] * w_t for w in self.W]

@@ -240,9 +240,9 @@ class ModelPlant:
         self.ripple = config.plant.roller_ripple
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
         self.h = config.controller.period / self.steps
-        x0, y0, t0 = config.step.start if start is None else start
+        x0, y0, theta0 = config.step.start if start is None else start
         zero = 0.0 * x0
-        self.s = [x0, y0, t0, zero, zero, zero] + ([zero] * self.n if self.ripple else [])
+        self.s = [x0, y0, theta0, zero, zero, zero] + ([zero] * self.n if self.ripple else [])
 
     # -- state -----------------------------------------------------------------------
     def pose(self) -> tuple[Any, Any, Any]:
@@ -316,9 +316,9 @@ class PymunkPlant(_WheelBook):
         self.space.gravity = (0.0, 0.0)
         self.space.damping = 1.0  # no velocity damping: the motors are the only drag
         self.body = pymunk.Body(r.mass, r.inertia)
-        x0, y0, t0 = config.step.start
+        x0, y0, theta0 = config.step.start
         self.body.position = (x0, y0)
-        self.body.angle = t0
+        self.body.angle = theta0
         self.space.add(self.body)
         if config.plant.walls:
             chassis = pymunk.Circle(self.body, r.body_radius)
@@ -525,8 +525,8 @@ class TractionPlant(_WheelBook):
         self.steps = rk4_steps(config)
         self.h = self.T / self.steps
         self._decay: tuple[float, float] | None = None
-        x0, y0, t0 = config.step.start if start is None else start
-        self.s = [float(x0), float(y0), float(t0), 0.0, 0.0, 0.0]
+        x0, y0, theta0 = config.step.start if start is None else start
+        self.s = [float(x0), float(y0), float(theta0), 0.0, 0.0, 0.0]
 
     def pose(self) -> tuple[float, float, float]:
         return self.s[0], self.s[1], self.s[2]
