@@ -88,3 +88,35 @@ class LatestWins:
                 with self._cond:
                     self._busy = False
                     self._cond.notify_all()
+
+
+class AfterRest:
+    """Call ``fn(*args)`` on a timer thread once :meth:`schedule` has not been called for
+    ``delay`` seconds (the settings have rested): each call restarts the wait."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self._fn = fn
+        self._lock = threading.Lock()
+        self._timer: threading.Timer | None = None
+        self._closed = False
+
+    def schedule(self, delay: float, *args: Any) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = threading.Timer(delay, self._fn, args)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def cancel(self) -> None:
+        with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+        self.cancel()

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import html
 import math
-import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from typing import TYPE_CHECKING
@@ -25,7 +24,7 @@ from sim.errors import OmnitunerError
 
 from ..offload import interrupter
 from ..views.images import framed, polar_image, polar_labels, stability_image
-from ..worker import LatestWins
+from ..worker import AfterRest, LatestWins
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..offload import Offloader
@@ -45,7 +44,7 @@ class AnalysisPanel:
         self._atomic = atomic  # the session's one path to the page (lock + atomic)
         self._offload = offload  # app.offload.Offloader, or None to compute in-thread
         self.closed = False
-        self._timer: threading.Timer | None = None
+        self._rest = AfterRest(self._fire)
         self.loop = gui.add_dropdown("Loop analysed", ("position", "heading"),
                                      initial_value="position")
         self.summary = gui.add_html("<div id='ot-analysis'>…</div>")
@@ -95,11 +94,7 @@ class AnalysisPanel:
 
     def schedule(self, delay: float = ANALYSIS_DELAY) -> None:
         """Rerun the analysis once the settings have rested ``delay`` seconds."""
-        if self._timer is not None:
-            self._timer.cancel()
-        self._timer = threading.Timer(delay, self._fire)
-        self._timer.daemon = True
-        self._timer.start()
+        self._rest.schedule(delay)
 
     def _fire(self) -> None:
         try:
@@ -116,8 +111,7 @@ class AnalysisPanel:
 
     def invalid(self, message: str) -> None:
         """The settings are invalid: no analysis runs until they are valid again."""
-        if self._timer is not None:
-            self._timer.cancel()
+        self._rest.cancel()
 
     def _show(self, request, out: AnalysisReport) -> None:
         if self.closed:
@@ -192,8 +186,7 @@ class AnalysisPanel:
 
     def close(self) -> None:
         self.closed = True
-        if self._timer is not None:
-            self._timer.cancel()
+        self._rest.close()
         self.worker.close()
 
 

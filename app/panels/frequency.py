@@ -8,7 +8,6 @@ own worker and in the offload process when there is one, once the settings have 
 from __future__ import annotations
 
 import html
-import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from sim.frequency import FrequencyViews, frequency_views
 from ..offload import interrupter
 from ..views.figures import locus_image, nyquist_image
 from ..views.plots import LOG_OMEGA, bode_plots
-from ..worker import LatestWins
+from ..worker import AfterRest, LatestWins
 
 FREQUENCY_DELAY = 1.0  # [s] settings at rest before the views are recomputed
 
@@ -51,7 +50,7 @@ class FrequencyPanel:
         self._atomic = atomic
         self._offload = offload
         self.closed = False
-        self._timer: threading.Timer | None = None
+        self._rest = AfterRest(self._fire)
         blank = np.full((240, 320, 3), 255, np.uint8)
         w = np.array([1.0, 10.0])
         with gui.add_folder("Frequency response (position loop)"):
@@ -79,11 +78,7 @@ class FrequencyPanel:
         return ((w, z), series), ((w, z), series)
 
     def schedule(self, delay: float = FREQUENCY_DELAY) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
-        self._timer = threading.Timer(delay, self._fire)
-        self._timer.daemon = True
-        self._timer.start()
+        self._rest.schedule(delay)
 
     def _fire(self) -> None:
         try:
@@ -130,6 +125,5 @@ class FrequencyPanel:
 
     def close(self) -> None:
         self.closed = True
-        if self._timer is not None:
-            self._timer.cancel()
+        self._rest.close()
         self.worker.close()

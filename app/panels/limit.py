@@ -11,7 +11,6 @@ time is the one of the response on screen, so a gain change updates it at once.
 from __future__ import annotations
 
 import html
-import threading
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -20,7 +19,7 @@ from sim.errors import OmnitunerError
 from sim.limit import LimitResult, limit_sentence, minimum_time
 
 from ..offload import interrupter
-from ..worker import LatestWins
+from ..worker import AfterRest, LatestWins
 
 LIMIT_DELAY = 0.5  # [s] settings at rest before the minimum time is recomputed
 
@@ -46,7 +45,7 @@ class LimitPanel:
         self._on_result = on_result
         self._offload = offload
         self.closed = False
-        self._timer: threading.Timer | None = None
+        self._rest = AfterRest(lambda config: self.worker.submit(config))
         self._key: tuple | None = None
         self.result: LimitResult | None = None
         self._settle: float | None = None
@@ -76,11 +75,7 @@ class LimitPanel:
                 self.result = None
                 self._message = "computing the time-optimal move…"
                 self._on_result(None)
-            if self._timer is not None:
-                self._timer.cancel()
-            self._timer = threading.Timer(LIMIT_DELAY, self.worker.submit, (limit_config(config),))
-            self._timer.daemon = True
-            self._timer.start()
+            self._rest.schedule(LIMIT_DELAY, limit_config(config))
         self.line.content = self._html()
 
     def _compute(self, config: Config) -> tuple[tuple, LimitResult]:
@@ -107,6 +102,5 @@ class LimitPanel:
 
     def close(self) -> None:
         self.closed = True
-        if self._timer is not None:
-            self._timer.cancel()
+        self._rest.close()
         self.worker.close()

@@ -209,31 +209,22 @@ class EnvelopeRunner:
                  box: Callable[[Config], tuple[Box, int, int] | None],
                  deliver: Callable[[object], None], failed: Callable[[str], None],
                  offload=None, name: str = "envelope") -> None:
-        import threading
 
         from sim.robust import robust
 
         from ..offload import interrupter
-        from ..worker import LatestWins
+        from ..worker import AfterRest, LatestWins
 
         self._build_config, self._box = build_config, box
         self._deliver, self._failed = deliver, failed
         self._offload = offload
-        self._timer: threading.Timer | None = None
-        self._lock = threading.Lock()
+        self._rest = AfterRest(self._fire)
         self.worker = LatestWins(self._compute, lambda _r, out: self._deliver(out),
                                  lambda _r, exc: self._failed(str(exc)), name=name,
                                  interrupt=interrupter(offload, robust))
 
     def schedule(self, delay: float = ENVELOPE_DELAY) -> None:
-        import threading
-
-        with self._lock:
-            if self._timer is not None:
-                self._timer.cancel()
-            self._timer = threading.Timer(delay, self._fire)
-            self._timer.daemon = True
-            self._timer.start()
+        self._rest.schedule(delay)
 
     def _fire(self) -> None:
         try:
@@ -260,7 +251,5 @@ class EnvelopeRunner:
         return self.worker.idle(timeout)
 
     def close(self) -> None:
-        with self._lock:
-            if self._timer is not None:
-                self._timer.cancel()
+        self._rest.close()
         self.worker.close()
