@@ -44,3 +44,10 @@ def wrap(b: Backend, angle: Any) -> Any:
 def wrap_angle(angle: float) -> float:
     """One angle [rad] wrapped to (-pi, pi]: the heading error the controller sees."""
     return wrap(SCALAR, angle)
+
+
+def frozen(a: Any, dtype: Any = float) -> np.ndarray:
+    """``a`` as a contiguous read-only array: what a result dataclass holds."""
+    out = np.ascontiguousarray(a, dtype=dtype)
+    out.setflags(write=False)
+    return out

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._backend import frozen
 from .config import Config
 from .errors import ConfigError
 from .linear import (
@@ -41,10 +42,6 @@ from .linear import (
 LOCUS_POINTS = 200
 
 
-def _frozen(a, dtype=float) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
 
 
 def _num(v) -> float | None:
@@ -163,7 +160,7 @@ def bode_from(config: Config, fr, omega: np.ndarray, H: np.ndarray,
     with np.errstate(divide="ignore"):
         mag = 20.0 * np.log10(np.abs(H))
     phase = np.degrees(np.unwrap(np.angle(H)))
-    return Bode(omega=_frozen(omega), magnitude_db=_frozen(mag), phase_deg=_frozen(phase),
+    return Bode(omega=frozen(omega), magnitude_db=frozen(mag), phase_deg=frozen(phase),
                 margins=margins or margins_of(config), nyquist=math.pi * config.controller.rate_hz)
 
 
@@ -176,7 +173,7 @@ def bode(config: Config) -> Bode:
 def nyquist(config: Config) -> Nyquist:
     """The Nyquist curve of the position loop (module docstring)."""
     fr, omega, H = _response(config)
-    return Nyquist(_frozen(omega), _frozen(H.real), _frozen(H.imag), margins_of(config))
+    return Nyquist(frozen(omega), frozen(H.real), frozen(H.imag), margins_of(config))
 
 
 def root_locus(config: Config, loop: str = "position", kp_max: float | None = None,
@@ -198,8 +195,8 @@ def root_locus(config: Config, loop: str = "position", kp_max: float | None = No
     current = np.linalg.eigvals(base + g.kp * parts.Akp[loop])
     poles = np.take_along_axis(poles, np.argsort(-np.abs(poles), axis=1), axis=1)
     current = current[np.argsort(-np.abs(current))]
-    return RootLocus(loop=loop, kp=_frozen(kp), kd=float(g.kd), poles=_frozen(poles, complex),
-                     current_kp=float(g.kp), current=_frozen(current, complex))
+    return RootLocus(loop=loop, kp=frozen(kp), kd=float(g.kd), poles=frozen(poles, complex),
+                     current_kp=float(g.kp), current=frozen(current, complex))
 
 
 def frequency_views(config: Config, loop: str = "position") -> FrequencyViews:
@@ -214,6 +211,6 @@ def frequency_views(config: Config, loop: str = "position") -> FrequencyViews:
     fr = control.frd(H, omega, dt=config.controller.period)
     m = _loop_margins(frequency_margins(lt, config.controller.period))
     b = bode_from(config, fr, omega, H, m)
-    nq = Nyquist(b.omega, _frozen(H.real), _frozen(H.imag), m)
+    nq = Nyquist(b.omega, frozen(H.real), frozen(H.imag), m)
     return FrequencyViews(bode=b, nyquist=nq,
                           locus=root_locus(config, loop, plant=discrete_plant(config)))

@@ -53,7 +53,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ._backend import VECTOR, wrap_angle
+from ._backend import VECTOR, frozen, wrap_angle
 from .config import Config
 from .errors import OmnitunerError
 from .kinematics import drive_directions, p_hat
@@ -89,10 +89,6 @@ class DegenerateStepError(OmnitunerError):
     """The step has nothing to optimize (start equals target)."""
 
 
-def _frozen(a) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -397,8 +393,8 @@ def minimum_time(config: Config) -> LimitResult:
     t = np.arange(hi + 1) / rate
     settle = _pd_settle_time(config)
     t_min = hi / rate
-    return LimitResult(t_min=t_min, t=_frozen(t), u=_frozen(u), pose=_frozen(pose),
-                       velocity=_frozen(vel), lower_bound=bound, pd_settle_time=settle,
+    return LimitResult(t_min=t_min, t=frozen(t), u=frozen(u), pose=frozen(pose),
+                       velocity=frozen(vel), lower_bound=bound, pd_settle_time=settle,
                        ratio=None if settle is None else settle / t_min, periods=hi)
 
 

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ._backend import frozen
 from .errors import ConfigError, LogError
 from .files import read_regular_file
 from .textnum import parse_float
@@ -60,13 +61,9 @@ _U = re.compile(r"^u(\d+)$")
 
 
 def _frozen(a: np.ndarray | None) -> np.ndarray | None:
-    return None if a is None else _frozen_array(a)
+    return None if a is None else frozen(a)
 
 
-def _frozen_array(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -127,7 +124,7 @@ class RobotLog:
 
     def with_times(self, t: np.ndarray) -> RobotLog:
         """The same log with other sample times (e.g. exactly k T)."""
-        return RobotLog(t=_frozen_array(t), pose=self.pose, voltages=self.voltages,
+        return RobotLog(t=frozen(t), pose=self.pose, voltages=self.voltages,
                         target=self.target, source=self.source, messages=self.messages,
                         note=self.note)
 
@@ -147,7 +144,7 @@ def make_log(t, pose, voltages=None, target=None, source: str = "log",
         i = int(back[0])
         raise LogError(f"{source}: time does not increase at row {i + 2} "
                        f"(t = {t[i + 1]:g} s after {t[i]:g} s)")
-    return RobotLog(t=_frozen_array(t - t[0]), pose=_frozen_array(pose), voltages=_frozen(
+    return RobotLog(t=frozen(t - t[0]), pose=frozen(pose), voltages=_frozen(
         None if voltages is None else np.asarray(voltages, dtype=float)),
         target=_frozen(None if target is None else np.asarray(target, dtype=float)),
         source=source, messages=messages, note=note)

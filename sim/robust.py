@@ -26,14 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from ._backend import SCALAR, VECTOR
+from ._backend import SCALAR, VECTOR, frozen
 from .config import Config, override_keys
 from .controller import PDController
 from .errors import ConfigError
 from .executors import SerialExecutor
 from .metrics import AXES, AxisMetrics, batch_axis_metrics
 from .plants import PARAM_KEYS, ModelPlant, TractionPlant, rk4_steps
-from .simulate import BATCH_KEYS, Camera, _frozen, _run, check_budget
+from .simulate import BATCH_KEYS, Camera, _run, check_budget
 
 #: A box of more keys than this is sampled by the Latin hypercube only (2^6 = 64 corners).
 MAX_CORNER_KEYS = 6
@@ -568,9 +568,9 @@ def envelope(t: np.ndarray, pose: np.ndarray) -> dict[str, AxisEnvelope]:
     """Per axis, the band of ``pose`` (S, K+1, 3) over its samples."""
     with np.errstate(invalid="ignore"):
         lo, hi = np.percentile(pose, BAND, axis=0)
-    return {a: AxisEnvelope(_frozen(t), _frozen(pose[:, :, j].min(axis=0)),
-                            _frozen(pose[:, :, j].max(axis=0)), _frozen(lo[:, j]),
-                            _frozen(hi[:, j]))
+    return {a: AxisEnvelope(frozen(t), frozen(pose[:, :, j].min(axis=0)),
+                            frozen(pose[:, :, j].max(axis=0)), frozen(lo[:, j]),
+                            frozen(hi[:, j]))
             for j, a in enumerate(AXES)}
 
 
@@ -644,6 +644,6 @@ def robust(config: Config, sampled: Sampled, keep_pose: bool = True) -> RobustRe
     pose = res.pose
     assert pose is not None
     return RobustResult(box=sampled.box, samples=samples, envelope=envelope(res.t, pose[:S]),
-                        worst=worst_of(samples), nominal_pose=_frozen(pose[S]),
+                        worst=worst_of(samples), nominal_pose=frozen(pose[S]),
                         nominal=res.axis_metrics(S), model=res.model,
                         corners=sampled.corners)

@@ -16,19 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from ._backend import VECTOR, Backend
+from ._backend import VECTOR, Backend, frozen
 from .config import Config
 from .controller import PDController
 from .errors import BudgetError, ConfigError
 from .metrics import AXES, AxisMetrics, batch_axis_metrics, pose_metrics
 from .plants import PARAM_KEYS, ModelPlant, TractionPlant, make_plant, member_config, rk4_steps
 from .traction import TractionTrace
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -181,8 +175,8 @@ def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> S
         stable = bool(np.all(np.isfinite(pose)))
     else:
         stable = all(m.status != "unstable" for m in metrics.values())
-    return SimResult(t=_frozen(t), pose=_frozen(pose), velocity=_frozen(np.array(vels)),
-                     measured=_frozen(np.array(meas)), u=_frozen(np.array(us)),
+    return SimResult(t=frozen(t), pose=frozen(pose), velocity=frozen(np.array(vels)),
+                     measured=frozen(np.array(meas)), u=frozen(np.array(us)),
                      metrics=metrics, stable=stable, config=config,
                      open_loop=u0 is not None, traction=trace)
 
@@ -294,7 +288,7 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
                                      a, noises[j])
                for j, a in enumerate(AXES)}
     stable = np.all([metrics[a]["status"] != "unstable" for a in AXES], axis=0)
-    return BatchResult(t=_frozen(t), pose=_frozen(pose), u=_frozen(u), metrics=metrics,
+    return BatchResult(t=frozen(t), pose=frozen(pose), u=frozen(u), metrics=metrics,
                        stable=stable, model=model)
 
 
@@ -343,4 +337,4 @@ def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | 
             plant.advance(row)
     pose = np.stack([np.stack(np.broadcast_arrays(*p), axis=-1) for p in poses], axis=1)
     t = np.arange(len(rows)) * config.controller.period
-    return ReplayResult(t=_frozen(t), pose=_frozen(pose), model=model)
+    return ReplayResult(t=frozen(t), pose=frozen(pose), model=model)

@@ -28,7 +28,7 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from ._backend import SCALAR
+from ._backend import SCALAR, frozen
 from .config import Config
 from .controller import PDController
 from .errors import OmnitunerError
@@ -56,10 +56,6 @@ class DivergedError(OmnitunerError):
     """The closed loop ran away while following the path."""
 
 
-def _frozen(a) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -93,8 +89,8 @@ class Path:
             i = int(bad[0]) + 1
             raise PathError(f"{self.name}: waypoint times must increase (waypoint {i + 1} at "
                             f"t = {t[i]:g} s is not after t = {t[i - 1]:g} s)")
-        object.__setattr__(self, "t", _frozen(t))
-        object.__setattr__(self, "pose", _frozen(p))
+        object.__setattr__(self, "t", frozen(t))
+        object.__setattr__(self, "pose", frozen(p))
 
     def at(self, times) -> np.ndarray:
         """The set point at ``times`` (K,): (K, 3), linear between waypoints, held outside."""
@@ -274,8 +270,8 @@ def track(config: Config, path: Path) -> TrackResult:
         raise DivergedError("the closed loop diverged on this path (the pose is no longer "
                             "finite): lower the gains or slow the path down")
     return TrackResult(
-        t=_frozen(t), pose=_frozen(pose), reference=_frozen(reference), u=_frozen(u),
-        distance=_frozen(dist), heading_error=_frozen(dth), rms_mm=rms,
+        t=frozen(t), pose=frozen(pose), reference=frozen(reference), u=frozen(u),
+        distance=frozen(dist), heading_error=frozen(dth), rms_mm=rms,
         max_mm=1000.0 * float(np.max(dist)),
         heading_rms_deg=math.degrees(float(np.sqrt(np.mean(dth**2)))),
         saturated_pct=100.0 * float(np.mean(saturated)))
