@@ -94,7 +94,7 @@ class DaskExecutor(SerialExecutor):
             from distributed import Client, LocalCluster
         except ImportError:
             raise ExecutorError("the dask executor needs dask[distributed]: "
-                                "pip install 'omnituner[dask]'") from None
+                                "pip install '.[dask]' in the checkout") from None
         self.scheduler = scheduler
         self._cluster = None
         try:

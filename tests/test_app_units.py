@@ -181,7 +181,7 @@ def test_response_plots_mark_rise_and_settling_and_draw_the_spec_band_in_any_mod
     p = axis_plot(r, "x", specs=Specs(0.4, 12.0))
     labels = [s["label"] for s in p.series]
     t, x = r.t, r.pose[:, 0]
-    (ri,) = p.series[labels.index("rise ends (90 %)")]["points"]["filter"]
+    (ri,) = p.series[labels.index("90 % reached (rise = 10 → 90 %)")]["points"]["filter"]
     assert x[ri] >= 0.9 * 0.4 and x[ri - 1] < 0.9 * 0.4  # the first sample past 90 %
     (si,) = p.series[labels.index("settled (2 %)")]["points"]["filter"]
     assert t[si] == pytest.approx(r.metrics["x"].settling_time)
@@ -191,7 +191,7 @@ def test_response_plots_mark_rise_and_settling_and_draw_the_spec_band_in_any_mod
     assert p.series[labels.index("spec: overshoot ceiling")]["show"] is True
     # an axis without a step has neither markers nor band
     py = axis_plot(r, "y", specs=Specs(0.4, 12.0))
-    assert py.series[labels.index("rise ends (90 %)")]["points"]["filter"] == ()
+    assert py.series[labels.index("90 % reached (rise = 10 → 90 %)")]["points"]["filter"] == ()
     assert py.series[labels.index("spec: overshoot ceiling")]["show"] is False
 
 

@@ -31,7 +31,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.json:
         print(common.dump(result.to_dict()))
         return 0
-    print(f"the paper's procedure on the {args.loop} loop(s): rise <= {specs.rise_time:g} s, "
+    loops = "both loops" if args.loop == "both" else f"the {args.loop} loop"
+    print(f"the paper's procedure on {loops}: rise <= {specs.rise_time:g} s, "
           f"overshoot <= {specs.overshoot_pct:g} %"
           + (f", settling <= {specs.settling_time:g} s" if specs.settling_time else ""))
     for t in result.trials:

@@ -194,7 +194,7 @@ def test_heading_in_degrees_and_the_reference_says_how_it_differs(tab):
 
 def test_plots_mark_rise_settling_and_specs_and_the_tune_tab_has_a_live_plot(tab):
     pg, session = tab
-    for label in ("spec: overshoot ceiling", "rise ends (90 %)", "settled (2 %)"):
+    for label in ("spec: overshoot ceiling", "90 % reached (rise = 10 → 90 %)", "settled (2 %)"):
         legend = pg.locator(".u-legend .u-series", has_text=label).first
         assert "u-off" not in (legend.get_attribute("class") or ""), label
     pg.get_by_role("tab", name="Tune").click()
