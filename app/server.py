@@ -232,8 +232,9 @@ def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = N
     """Run the dashboard until SIGINT or SIGTERM (or ``stop`` is set)."""
     from .gate import is_loopback_host
 
-    running = start(host, port, presets_dir, token, allow_origins)
     stop = stop or threading.Event()
+    # the handlers first: /healthz answers as soon as the gate listens, and a SIGTERM
+    # from then on (a container stopped right after its health check) must stop cleanly
     if threading.current_thread() is threading.main_thread():
         def on_signal(*_a) -> None:
             if not stop.is_set():
@@ -242,6 +243,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = N
 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, on_signal)
+    running = start(host, port, presets_dir, token, allow_origins)
     if running.gate.port != port:
         print(f"omnituner: port {port} is busy, using {running.gate.port}", file=sys.stderr)
     print(f"omnituner dashboard: {running.url}", flush=True)

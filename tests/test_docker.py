@@ -213,7 +213,10 @@ def test_the_image_recipe_replayed_outside_docker():
                     healthy = True
                     break
                 time.sleep(0.5)
-            assert healthy, f"health check never passed; server said: {proc.stdout.read()}"
+            if not healthy:  # stop it first: reading a live server's output never ends
+                proc.kill()
+                said = proc.communicate(timeout=10)[0]
+                pytest.fail(f"health check never passed; server said: {said}")
             if as_nobody:
                 status = Path(f"/proc/{proc.pid}/status").read_text()
                 uid = re.search(r"^Uid:\s+(\d+)", status, re.M).group(1)
