@@ -92,10 +92,11 @@ def test_mapping_choice_changes_the_coupling(page):
     before = metric(page, "theta.coupling")
     set_value(page, "Target x [m]", 0)
     set_value(page, "Target θ [°]", 0)
-    # the y-only step has landed once the x axis reports no step
+    # the y-only step has landed once both the x and the θ axes report no step (the two
+    # typed values land one after the other)
     page.wait_for_function(
-        "() => document.querySelector('[data-metric=\"x.status\"]')?.textContent"
-        " === 'no step'", timeout=15_000)
+        "() => ['x', 'theta'].every(a => document.querySelector("
+        "`[data-metric=\"${a}.status\"]`)?.textContent === 'no step')", timeout=30_000)
     old = metric(page, "theta.coupling")
     assert old != before
     choose(page, "Mapping", "compensated")
