@@ -174,3 +174,18 @@ def axis_table(rows: dict[str, Any]) -> list[str]:
                          f"{fmt(m.settling_time, ' s'):>8} {fmt(m.overshoot_pct, ' %'):>10} "
                          f"{fmt(m.coupling, unit):>9}  {m.status}")
     return lines
+
+
+def add_spec_args(p: argparse.ArgumentParser) -> None:
+    """``--rise-time``, ``--overshoot`` and ``--settling-time``: the tuning specs."""
+    p.add_argument("--rise-time", type=number, default=0.5, help="target rise time [s]")
+    p.add_argument("--overshoot", type=number, default=10.0, help="overshoot ceiling [%%]")
+    p.add_argument("--settling-time", type=number, default=None, help="settling target [s]")
+
+
+def specs_from(args: argparse.Namespace):
+    """The :class:`sim.tuning.Specs` the spec flags name (checked there)."""
+    from sim.tuning import Specs
+
+    return Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
+                 settling_time=args.settling_time)

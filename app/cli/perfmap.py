@@ -27,11 +27,9 @@ MEETS, STABLE, UNSTABLE = "#", ".", "x"
 
 def cmd_map(args: argparse.Namespace) -> int:
     from sim.perfmap import performance_map
-    from sim.tuning import Specs
 
     config = common.config_from(args)
-    specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
-                  settling_time=args.settling_time)
+    specs = common.specs_from(args)
     kp_range, kd_range = _range(args.kp_range, "--kp-range"), _range(args.kd_range, "--kd-range")
     if args.robust and not common.has_box(args):
         raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI")
@@ -75,9 +73,7 @@ def register(sub) -> None:
                    help="Kp span (default: the gain limits)")
     p.add_argument("--kd-range", default=None, metavar="LO:HI",
                    help="Kd span (default: the gain limits)")
-    p.add_argument("--rise-time", type=common.number, default=0.5, help="target rise time [s]")
-    p.add_argument("--overshoot", type=common.number, default=10.0, help="overshoot ceiling [%%]")
-    p.add_argument("--settling-time", type=common.number, default=None, help="settling target [s]")
+    common.add_spec_args(p)
     p.add_argument("--robust", action="store_true",
                    help="each cell's worst case over the --vary box")
     common.add_box_args(p)

@@ -11,11 +11,10 @@ from .common import fmt
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from sim.tuning import Specs, tune
+    from sim.tuning import tune
 
     config = common.config_from(args)
-    specs = Specs(rise_time=args.rise_time, overshoot_pct=args.overshoot,
-                  settling_time=args.settling_time)
+    specs = common.specs_from(args)
     if args.robust:
         if not common.has_box(args):
             raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI, "
@@ -53,9 +52,7 @@ def register(sub) -> None:
     p = sub.add_parser("tune", help="the paper's Kp-then-Kd tuning procedure")
     common.add_config_args(p)
     p.add_argument("--loop", choices=("position", "heading", "both"), default="both")
-    p.add_argument("--rise-time", type=common.number, default=0.5, help="target rise time [s]")
-    p.add_argument("--overshoot", type=common.number, default=10.0, help="overshoot ceiling [%%]")
-    p.add_argument("--settling-time", type=common.number, default=None, help="settling target [s]")
+    common.add_spec_args(p)
     p.add_argument("--robust", action="store_true",
                    help="judge each trial by its worst sample over the --vary box")
     common.add_box_args(p)
