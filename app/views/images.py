@@ -55,10 +55,10 @@ def stability_image(radius: np.ndarray, current: tuple[float, float] | None,
     img = np.where(stable[..., None], good, bad)
     img = np.where(marginal[..., None], MARGINAL, img).astype(np.uint8)
     img = np.repeat(np.repeat(img, scale, axis=0), scale, axis=1)
-    H, W, _ = img.shape
+    height_px, width_px, _ = img.shape
 
     def to_px(kp: float, kd: float) -> tuple[float, float]:
-        return kp / kp_max * (W - 1), (1.0 - kd / kd_max) * (H - 1)
+        return kp / kp_max * (width_px - 1), (1.0 - kd / kd_max) * (height_px - 1)
 
     for kp, kd, ok in samples:
         x, y = to_px(kp, kd)

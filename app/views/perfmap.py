@@ -29,7 +29,7 @@ OVER_LEVELS = (1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0)
 @dataclass(frozen=True)
 class MapView:
     perfmap: PerfMap
-    image: np.ndarray  # (H, W, 3) uint8
+    image: np.ndarray  # (height, width, 3) uint8
 
 
 #: Rise-time contours, as multiples of the rise-time spec.
