@@ -47,8 +47,8 @@ class PDController:
         self.lim_h = gains.get("heading.limit", c.heading.limit)
         self.T = c.period
         self.on_error = c.derivative == "error"
-        W = mapping_matrix(config.robot.wheel_angles_deg, config.robot.L, c.mapping)
-        self.W = [[float(v) for v in row] for row in W]
+        M_map = mapping_matrix(config.robot.wheel_angles_deg, config.robot.L, c.mapping)
+        self.M_map = [[float(v) for v in row] for row in M_map]
         self.C = None
         if c.mapping == "compensated":
             m = config.motor
@@ -102,7 +102,7 @@ class PDController:
         w_t = clip(b, self.kp_h * et + self.kd_h * rate_theta, -self.lim_h, self.lim_h)
         c, s = b.cos(zt), b.sin(zt)
         fbx, fby = c * fx + s * fy, -s * fx + c * fy  # F in the body frame
-        u = [w[0] * fbx + w[1] * fby + w[2] * w_t for w in self.W]
+        u = [w[0] * fbx + w[1] * fby + w[2] * w_t for w in self.M_map]
         if self.C is not None:
             qx, qy, qt = self.prev_z or z
             vx, vy = (zx - qx) * inv_t, (zy - qy) * inv_t

@@ -100,7 +100,7 @@ def symmetric_damping(n_wheels: int, L: float) -> np.ndarray:
 
 
 def mapping_matrix(angles_deg, L: float, mapping: str) -> np.ndarray:
-    """W, shape (N, 3), with U = W [F_body; W_theta] for the controller's mapping blocks.
+    """M_map, shape (N, 3), with U = M_map [F_body; W_theta] for the controller's mapping blocks.
 
     ``projection`` (Fig. 6, eq. 32): U_i = D_i . F_body + W_theta, i.e. rows [D_i, 1].
     ``decoupled``: U = B0⁺ diag(N/2, N/2, N L) [F_body; W_theta], which behaves on any

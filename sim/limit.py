@@ -238,26 +238,26 @@ class _Problem:
         plant.advance([u0[:, i] for i in range(n)])
         out = np.stack(plant.s, axis=1).reshape(N, 2 * m, 6)
         d = (out[:, :m] - out[:, m:]) / (2.0 * FD_STEP)  # (N, m, 6)
-        A = d[:, :6].transpose(0, 2, 1)  # ∂s_{k+1}/∂s_k
-        B = d[:, 6:].transpose(0, 2, 1)  # ∂s_{k+1}/∂U_k
+        Ad = d[:, :6].transpose(0, 2, 1)  # ∂s_{k+1}/∂s_k
+        Bd_in = d[:, 6:].transpose(0, 2, 1)  # ∂s_{k+1}/∂U_k
         J = np.empty((6, N * n))
         P = np.eye(6)
         for k in range(N - 1, -1, -1):
-            J[:, k * n:(k + 1) * n] = P @ B[k]
-            P = P @ A[k]
+            J[:, k * n:(k + 1) * n] = P @ Bd_in[k]
+            P = P @ Ad[k]
         J = J / self.tol[:, None]
         if not self.traction:
             return J
-        return np.vstack([J, self._force_jacobian(S, U, A, B)])
+        return np.vstack([J, self._force_jacobian(S, U, Ad, Bd_in)])
 
-    def _force_jacobian(self, S, U, A, B) -> np.ndarray:
+    def _force_jacobian(self, S, U, Ad, Bd_in) -> np.ndarray:
         """∂ hinge / ∂ U, shape (2 N n, N n): ∂s_k/∂U_j chained forwards, then
         ∂f/∂U = α δ_jk - β P0 ∂ν/∂U and the hinge's slope sign(f) - μ Q where active."""
         N, n = U.shape
         sens = np.zeros((N + 1, N, 6, n))  # sens[k, j] = ∂s_k / ∂U_j
         for k in range(N):
-            sens[k + 1] = np.einsum("ab,jbc->jac", A[k], sens[k])
-            sens[k + 1, k] += B[k]
+            sens[k + 1] = np.einsum("ab,jbc->jac", Ad[k], sens[k])
+            sens[k + 1, k] += Bd_in[k]
         dv = np.einsum("ia,kjac->kjic", self.p0, sens[:, :, 3:6, :])  # (N+1, N, n, n)
         eye = self.alpha * np.eye(n)
         df_start = -self.beta * dv[:-1]  # (N, N, n, n): period k's start, ∂/∂U_j

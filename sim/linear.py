@@ -38,17 +38,17 @@ def _continuous(config: Config, theta: float) -> tuple[np.ndarray, np.ndarray]:
     else:
         D = m.beta * P.T @ P
     A = np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 3)), -Minv @ D]])
-    B = np.vstack([np.zeros((3, P.shape[0])), m.alpha * Minv @ P.T])
-    return A, B
+    B_in = np.vstack([np.zeros((3, P.shape[0])), m.alpha * Minv @ P.T])
+    return A, B_in
 
 
 def discrete_plant(config: Config, theta: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(Ad, Bd): the plant at heading θ (default: the target's) with a zero-order hold."""
+    """(Ad, Bd_in): the plant at heading θ (default: the target's) with a zero-order hold."""
     import control
 
     theta = config.step.target[2] if theta is None else theta
-    A, B = _continuous(config, theta)
-    sysd = control.sample_system(control.ss(A, B, np.eye(6), 0), config.controller.period,
+    A, B_in = _continuous(config, theta)
+    sysd = control.sample_system(control.ss(A, B_in, np.eye(6), 0), config.controller.period,
                                  "zoh")
     return np.asarray(sysd.A), np.asarray(sysd.B)
 
@@ -71,16 +71,16 @@ def loop_parts(config: Config, theta: float | None = None,
     feedback out (for the loop transfer of :func:`loop_transfer`). ``alpha_scale``
     scales the plant's motor gain (the ZOH input matrix is linear in α) while the
     controller keeps the configured one; ``latency`` replaces the camera latency;
-    ``plant`` is :func:`discrete_plant`'s (Ad, Bd) at ``theta`` when already known."""
+    ``plant`` is :func:`discrete_plant`'s (Ad, Bd_in) at ``theta`` when already known."""
     theta = config.step.target[2] if theta is None else theta
-    Ad, Bd = discrete_plant(config, theta) if plant is None else plant
-    Bd = alpha_scale * Bd
+    Ad, Bd_in = discrete_plant(config, theta) if plant is None else plant
+    Bd_in = alpha_scale * Bd_in
     r, c, mot = config.robot, config.controller, config.motor
     T = c.period
     lat = config.plant.camera_latency if latency is None else latency
     n_delay = 3 * (lat + 1)  # p_{k-1} ... p_{k-1-lat}
     n = 6 + n_delay
-    W = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
+    M_map = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
     ct, st = math.cos(theta), math.sin(theta)
     Rt = np.array([[ct, st, 0.0], [-st, ct, 0.0], [0.0, 0.0, 1.0]])  # world -> body
 
@@ -102,7 +102,7 @@ def loop_parts(config: Config, theta: float | None = None,
         A0[6 + 3 * i:9 + 3 * i, 6 + 3 * (i - 1):9 + 3 * (i - 1)] = np.eye(3)
     if c.mapping == "compensated":
         C = damping_compensation(r.wheel_angles_deg, r.L, mot.beta / mot.alpha)
-        A0[:6, :] += Bd @ C @ Rt @ (Zk - Zk1) / T
+        A0[:6, :] += Bd_in @ C @ Rt @ (Zk - Zk1) / T
 
     def gain_matrix(index: tuple[int, ...]) -> np.ndarray:
         E = np.zeros((3, 3))
@@ -114,12 +114,12 @@ def loop_parts(config: Config, theta: float | None = None,
     Akp, Akd = {}, {}
     for loop, axes in (("position", pos_axes), ("heading", (2,))):
         E = gain_matrix(axes)
-        Gp = W @ Rt @ E  # U per unit kp of this loop, from -z (deviation)
-        M = np.zeros((n, n))
-        M[:6, :] = -Bd @ Gp @ Zk
-        Akp[loop] = M
+        Gp = M_map @ Rt @ E  # U per unit kp of this loop, from -z (deviation)
+        Mp = np.zeros((n, n))
+        Mp[:6, :] = -Bd_in @ Gp @ Zk
+        Akp[loop] = Mp
         Md = np.zeros((n, n))
-        Md[:6, :] = -Bd @ Gp @ (Zk - Zk1) / T
+        Md[:6, :] = -Bd_in @ Gp @ (Zk - Zk1) / T
         Akd[loop] = Md
     return LoopParts(A0, Akp, Akd, T)
 
@@ -202,10 +202,10 @@ DELAY_SEARCH_MAX = 30
 @dataclass(frozen=True)
 class LoopTransfer:
     """The world-x position loop broken at the world-x component of F (the other loops
-    closed): L(z) = K(z) C (zI - A)⁻¹ B, K the PD ``kp + kd (1 - z⁻¹)/T``."""
+    closed): L(z) = K(z) C (zI - A)⁻¹ B_in, K the PD ``kp + kd (1 - z⁻¹)/T``."""
 
     A: np.ndarray
-    B: np.ndarray  # (n, 1)
+    B_in: np.ndarray  # (n, 1)
     C: np.ndarray  # (1, n)
     kp: float
     kd: float
@@ -216,9 +216,9 @@ class LoopTransfer:
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         z = np.exp(1j * w * self.period)
         n = self.A.shape[0]
-        # (zI - A)⁻¹ B for every z at once: one batched solve
+        # (zI - A)⁻¹ B_in for every z at once: one batched solve
         eye = np.eye(n)
-        sol = np.linalg.solve(z[:, None, None] * eye[None] - self.A[None], self.B[None])
+        sol = np.linalg.solve(z[:, None, None] * eye[None] - self.A[None], self.B_in[None])
         plant = (self.C[None] @ sol)[:, 0, 0]
         pd = self.kp + self.kd * (1.0 - 1.0 / z) / self.period
         out = pd * plant
@@ -231,17 +231,17 @@ def loop_transfer(config: Config) -> LoopTransfer:
     A = _closed(loop_parts(config, open_x=True), c)
     n = A.shape[0]
     theta = config.step.target[2]
-    _, Bd = discrete_plant(config, theta)
+    _, Bd_in = discrete_plant(config, theta)
     r = config.robot
-    W = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
+    M_map = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
     ct, st = math.cos(theta), math.sin(theta)
-    w_body = W @ np.array([ct, -st, 0.0])  # U per volt of world-x F
-    B = np.zeros((n, 1))
-    B[:6, 0] = Bd @ w_body
+    w_body = M_map @ np.array([ct, -st, 0.0])  # U per volt of world-x F
+    B_in = np.zeros((n, 1))
+    B_in[:6, 0] = Bd_in @ w_body
     lat = config.plant.camera_latency
     C = np.zeros((1, n))
     C[0, 0 if lat == 0 else 6 + 3 * (lat - 1)] = 1.0  # the camera's x: z_k
-    return LoopTransfer(A, B, C, c.position.kp, c.position.kd, c.period)
+    return LoopTransfer(A, B_in, C, c.position.kp, c.position.kd, c.period)
 
 
 def position_loop(config: Config):
@@ -251,7 +251,7 @@ def position_loop(config: Config):
 
     lt = loop_transfer(config)
     T = lt.period
-    plant = control.ss(lt.A, lt.B, lt.C, 0, T)
+    plant = control.ss(lt.A, lt.B_in, lt.C, 0, T)
     pd = control.tf([lt.kp + lt.kd / T, -lt.kd / T], [1, 0], T)
     return pd * control.ss2tf(plant)
 

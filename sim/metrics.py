@@ -134,19 +134,20 @@ def _first_index(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
                        noise: float = 0.0) -> dict[str, np.ndarray]:
-    """The numbers of :func:`axis_metrics` for a batch ``y`` of shape (B, samples).
+    """The numbers of :func:`axis_metrics` for a batch ``y`` of shape (n_batch, samples).
 
-    ``y0`` and ``r`` are scalars or arrays of shape (B,). Returns arrays of shape (B,):
-    NaN where the single version gives None, and ``status`` as an array of strings.
+    ``y0`` and ``r`` are scalars or arrays of shape (n_batch,). Returns arrays of shape
+    (n_batch,): NaN where the single version gives None, and ``status`` as an array of
+    strings.
     """
     y = np.asarray(y, dtype=float)
-    B, n = y.shape
-    y0 = np.broadcast_to(np.asarray(y0, dtype=float), (B,))
-    r = np.broadcast_to(np.asarray(r, dtype=float), (B,))
+    n_batch, n = y.shape
+    y0 = np.broadcast_to(np.asarray(y0, dtype=float), (n_batch,))
+    r = np.broadcast_to(np.asarray(r, dtype=float), (n_batch,))
     if axis == "theta":
         r = y0 + np.arctan2(np.sin(r - y0), np.cos(r - y0))
     step = r - y0
-    nan = np.full(B, np.nan)
+    nan = np.full(n_batch, np.nan)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         finite = np.all(np.isfinite(y), axis=1)
         err = y - r[:, None]
@@ -157,7 +158,7 @@ def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
         safe_step = np.where(no_step, 1.0, step)
         yn = (y - y0[:, None]) / safe_step[:, None]
         peak_i = np.argmax(np.abs(np.where(no_step[:, None], y - y0[:, None], yn)), axis=1)
-        rows = np.arange(B)
+        rows = np.arange(n_batch)
         peak = y[rows, peak_i]
         coupling = np.where(no_step, np.abs(y[rows, peak_i] - y0), np.nan)
         i_lo, _ = _first_index(yn >= RISE[0])
@@ -177,7 +178,7 @@ def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
             crossings = np.count_nonzero(np.diff(np.signbit(err[:, -2 * q:]), axis=1), axis=1)
             osc = (amp_last > tol) & (crossings >= 2) & (amp_last >= DECAY_RATIO * amp_before)
         else:
-            osc = np.zeros(B, dtype=bool)
+            osc = np.zeros(n_batch, dtype=bool)
     unstable = diverged | osc
     status = np.where(no_step, "no step",
                       np.where(~rose, "did not rise",

@@ -9,7 +9,7 @@
 * ``pymunk``: a pymunk body pushed by the wheel forces (Chipmunk integrates it).
 
 ``exact`` and ``paper`` are written in the body frame, where both are
-``ν̇ = A ν + G U + (ω v_y, -ω v_x, 0)`` with constant A and G (ν = body velocity,
+``ν̇ = A ν + B_in U + (ω v_y, -ω v_x, 0)`` with constant A and B_in (ν = body velocity,
 the last term the rotating frame's), and integrated with classic RK4. They run on
 floats or, for batches, on numpy arrays (see :mod:`sim._backend`).
 
@@ -50,7 +50,7 @@ def rippled_force(alpha_u: Any, v: Any, phi: Any, beta: float, wheel: tuple, cos
 
 
 def damping_matrix(config: Config, model: str | None = None) -> np.ndarray:
-    """A in ν̇ = A ν + G U + rotating-frame term, shape (3, 3) [1/s, m/s², ...]."""
+    """A in ν̇ = A ν + B_in U + rotating-frame term, shape (3, 3) [1/s, m/s², ...]."""
     r = config.robot
     minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
     return -config.motor.beta * minv @ damping_gram(config, model or config.plant.model)
@@ -67,7 +67,7 @@ def damping_gram(config: Config, model: str) -> np.ndarray:
 
 
 def input_matrix(config: Config) -> np.ndarray:
-    """G in ν̇ = A ν + G U, shape (3, N): α M⁻¹ P̂(0)^T (the same for both models)."""
+    """B_in in ν̇ = A ν + B_in U, shape (3, N): α M⁻¹ P̂(0)^T (the same for both models)."""
     r = config.robot
     minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
     return config.motor.alpha * minv @ p_hat(r.wheel_angles_deg, r.L).T
@@ -111,9 +111,9 @@ def member_config(config: Config, params: dict[str, Any], i: int) -> Config:
 
 
 def _batch_matrices(config: Config, model: str, params: dict[str, Any]):
-    """A (3x3) and G (3xN) with entries that are arrays over the batch ``params``.
+    """A (3x3) and B_in (3xN) with entries that are arrays over the batch ``params``.
 
-    A = -β M⁻¹ K (K of :func:`damping_gram`) and G = α M⁻¹ P̂(0)^T: the same matrices
+    A = -β M⁻¹ K (K of :func:`damping_gram`) and B_in = α M⁻¹ P̂(0)^T: the same matrices
     as :func:`damping_matrix` and :func:`input_matrix`, with α, β, m and J per member.
     """
     r, m = config.robot, config.motor
@@ -126,8 +126,8 @@ def _batch_matrices(config: Config, model: str, params: dict[str, Any]):
     alpha, beta = get("motor.alpha", m.alpha), get("motor.beta", m.beta)
     minv = (1.0 / get("robot.mass", r.mass),) * 2 + (1.0 / get("robot.inertia", r.inertia),)
     A = [[-beta * minv[i] * float(K[i, j]) for j in range(3)] for i in range(3)]
-    G = [[alpha * minv[i] * float(p0[j, i]) for j in range(r.n_wheels)] for i in range(3)]
-    return A, G, alpha, beta, (minv[0], minv[2])
+    B_in = [[alpha * minv[i] * float(p0[j, i]) for j in range(r.n_wheels)] for i in range(3)]
+    return A, B_in, alpha, beta, (minv[0], minv[2])
 
 
 class _WheelBook:
@@ -204,7 +204,7 @@ class ModelPlant:
     """The ``exact`` or ``paper`` model, integrated with RK4, on floats or arrays.
 
     ``params`` (vector backend only) maps keys of :data:`PARAM_KEYS` to arrays of
-    shape (B,): each member of the batch then has its own α, β, m or J. All members
+    shape (n_batch,): each member of the batch then has its own α, β, m or J. All members
     share one RK4 step count, the largest any of them needs; ``steps`` (RK4 steps per
     period, e.g. shared by the rows of a robust batch) sets it instead.
     """
@@ -220,20 +220,20 @@ class ModelPlant:
         self.dy = [float(v) for v in drive_directions(r.wheel_angles_deg)[:, 1]]
         self.L = r.L
         if params:
-            self.A, self.G, self.alpha, self.beta, self.minv = _batch_matrices(
+            self.A, self.B_in, self.alpha, self.beta, self.minv = _batch_matrices(
                 config, self.model, params)
             size = len(np.atleast_1d(next(iter(params.values()))))
             if steps is not None:
                 self.steps = int(steps)
             else:  # the largest count any member needs, from its own matrices
                 A = np.stack([np.stack([np.broadcast_to(a, (size,)) for a in row])
-                              for row in self.A])  # (3, 3, B)
+                              for row in self.A])  # (3, 3, n_batch)
                 top = np.broadcast_to(self.alpha * config.motor.u_max / self.beta, (size,))
                 self.steps = max(rk4_steps(config, A[:, :, i], float(top[i]))
                                  for i in range(size))
         else:
             self.A = [[float(v) for v in row] for row in damping_matrix(config, self.model)]
-            self.G = [[float(v) for v in row] for row in input_matrix(config)]
+            self.B_in = [[float(v) for v in row] for row in input_matrix(config)]
             self.minv = (1.0 / r.mass, 1.0 / r.inertia)
             self.alpha, self.beta = config.motor.alpha, config.motor.beta
             self.steps = rk4_steps(config) if steps is None else int(steps)
@@ -286,8 +286,8 @@ class ModelPlant:
 
     def advance(self, U: list[Any]) -> None:
         """Hold the wheel voltages U for one control period."""
-        G = self.G
-        g = tuple(sum(G[r][i] * U[i] for i in range(self.n)) for r in range(3))
+        B_in = self.B_in
+        g = tuple(sum(B_in[r][i] * U[i] for i in range(self.n)) for r in range(3))
         h, s, f = self.h, self.s, self._deriv
         for _ in range(self.steps):
             k1 = f(s, g, U)
@@ -339,9 +339,9 @@ class PymunkPlant(_WheelBook):
         self.wheel = (r.wheel_radius_mm, r.rollers, r.half_gap_mm)
         self.phi = [0.0] * self.n
         p0 = p_hat(r.wheel_angles_deg, r.L)  # P̂(0): rows [D_i, L]
-        # K ν = -β P0^T P0 ν: (F_bx, F_by, tau) of the back-EMF; G U = α P0^T U
+        # K ν = -β P0^T P0 ν: (F_bx, F_by, tau) of the back-EMF; B_in U = α P0^T U
         self.K = [[float(v) for v in row] for row in -self.beta * p0.T @ p0]
-        self.G = [[float(v) for v in row] for row in self.alpha * p0.T]
+        self.B_in = [[float(v) for v in row] for row in self.alpha * p0.T]
         self.substeps = config.plant.substeps
         self.dt = config.controller.period / self.substeps
         self.traction = config.plant.traction
@@ -354,11 +354,11 @@ class PymunkPlant(_WheelBook):
                         lib.cpBodyGetAngularVelocity, lib.cpBodyGetAngle, lib.cpBodySetForce,
                         lib.cpBodySetTorque, lib.cpSpaceStep)
         else:  # the same calls through pymunk's public properties
-            B = pymunk.Body
+            Body = pymunk.Body
             prop = partial(cast, property)
-            self._io = (self.body, self.space, prop(B.velocity).fget,
-                        prop(B.angular_velocity).fget, prop(B.angle).fget,
-                        prop(B.force).fset, prop(B.torque).fset, pymunk.Space.step)
+            self._io = (self.body, self.space, prop(Body.velocity).fget,
+                        prop(Body.angular_velocity).fget, prop(Body.angle).fget,
+                        prop(Body.force).fset, prop(Body.torque).fset, pymunk.Space.step)
 
     def pose(self) -> tuple[float, float, float]:
         p = self.body.position
@@ -387,7 +387,7 @@ class PymunkPlant(_WheelBook):
         # (F_bx, F_by, tau) = α P0^T U - β P0^T P0 ν, so no per-wheel loop is needed.
         cos, sin = math.cos, math.sin
         (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = self.K
-        g0, g1, g2 = (sum(row[i] * U[i] for i in range(self.n)) for row in self.G)
+        g0, g1, g2 = (sum(row[i] * U[i] for i in range(self.n)) for row in self.B_in)
         b, sp, get_v, get_w, get_a, set_f, set_t, step = self._io
         dt = self.dt
         for _ in range(self.substeps):

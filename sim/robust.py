@@ -313,8 +313,8 @@ def _stack(values: list[Any]) -> Any:
 
 
 #: ModelPlant and PDController attributes that depend on the config's numbers.
-_PLANT_ATTRS = ("A", "G", "dx", "dy", "L", "minv", "alpha", "beta", "wheel")
-_CONTROLLER_ATTRS = ("kp", "kd", "lim", "kp_h", "kd_h", "lim_h", "W", "C", "FF", "u_max")
+_PLANT_ATTRS = ("A", "B_in", "dx", "dy", "L", "minv", "alpha", "beta", "wheel")
+_CONTROLLER_ATTRS = ("kp", "kd", "lim", "kp_h", "kd_h", "lim_h", "M_map", "C", "FF", "u_max")
 _GAIN_ATTR = dict(zip(BATCH_KEYS, ("kp", "kd", "lim", "kp_h", "kd_h", "lim_h"), strict=True))
 
 
@@ -336,7 +336,7 @@ class _BatchCamera:
                     cache[c.plant.seed] = np.random.default_rng(c.plant.seed).standard_normal(
                         (samples, 3))
                 draws.append(cache[c.plant.seed])
-            self.noise = np.stack(draws, axis=1) * std  # (samples, B, 3)
+            self.noise = np.stack(draws, axis=1) * std  # (samples, n_batch, 3)
 
     def measure(self, k: int, poses: list) -> tuple:
         z = poses[max(0, k - self.lags[0])]

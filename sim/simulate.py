@@ -189,8 +189,9 @@ BATCH_KEYS = ("position.kp", "position.kd", "position.limit",
 
 @dataclass(frozen=True)
 class BatchResult:
-    """B step responses at once. pose: (B, K+1, 3); u: (B, K+1, N); metrics[axis][name]
-    is an array of shape (B,) (NaN where a single run reports None); stable: (B,)."""
+    """n_batch step responses at once. pose: (n_batch, K+1, 3); u: (n_batch, K+1, N);
+    metrics[axis][name] is an array of shape (n_batch,) (NaN where a single run reports
+    None); stable: (n_batch,)."""
 
     t: np.ndarray
     pose: np.ndarray
@@ -224,9 +225,10 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     """Many step responses of ``config`` at once on the ``exact`` model.
 
     ``gains`` maps keys of :data:`BATCH_KEYS` (e.g. ``"position.kp"``) to arrays of
-    shape (B,); ``targets`` is an optional (B, 3) array of set points; ``params`` maps
-    keys of :data:`sim.plants.PARAM_KEYS` (``"motor.alpha"``, ...) to arrays of shape
-    (B,), the plant's constants per member. Keys left out keep the config's value.
+    shape (n_batch,); ``targets`` is an optional (n_batch, 3) array of set points;
+    ``params`` maps keys of :data:`sim.plants.PARAM_KEYS` (``"motor.alpha"``, ...) to
+    arrays of shape (n_batch,), the plant's constants per member. Keys left out keep
+    the config's value.
     ``paper`` is honoured; ``pymunk`` runs as ``exact`` (pymunk has no batch), which
     the result's ``model`` says. With ``plant.traction`` on, the runs go one at a time
     through the scalar traction plant (each run's wheel modes switch at their own
@@ -241,12 +243,12 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     if targets is not None:
         targets = np.asarray(targets, dtype=float)
         if targets.ndim != 2 or targets.shape[1] != 3:
-            raise ConfigError("batch targets must have shape (B, 3)")
+            raise ConfigError("batch targets must have shape (n_batch, 3)")
         sizes.add(len(targets))
     if len(sizes) > 1:
         raise ConfigError(f"batch arrays differ in length: {sorted(sizes)}")
-    B = sizes.pop() if sizes else 1
-    arrays = {k: np.broadcast_to(np.asarray(v, dtype=float), (B,)).copy()
+    n_batch = sizes.pop() if sizes else 1
+    arrays = {k: np.broadcast_to(np.asarray(v, dtype=float), (n_batch,)).copy()
               for k, v in gains.items()}
     for k, v in arrays.items():
         if not np.all(np.isfinite(v)) or np.any(v < 0):
@@ -256,14 +258,14 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
         tgt = tuple(targets[:, j].copy() for j in range(3))
     model = "paper" if config.plant.model == "paper" else "exact"
     check_budget(config, model)
-    start = tuple(np.full(B, v) for v in config.step.start)
+    start = tuple(np.full(n_batch, v) for v in config.step.start)
     n = config.samples + 1
     t = np.arange(n) * config.controller.period
-    phys = {k: np.broadcast_to(v, (B,)) for k, v in phys.items()}
+    phys = {k: np.broadcast_to(v, (n_batch,)) for k, v in phys.items()}
     if config.plant.traction and model == "exact":
         model = "exact+traction"
         pose_l, u_l = [], []
-        for i in range(B):
+        for i in range(n_batch):
             one = {key: float(v[i]) for key, v in arrays.items()}
             tk = None if tgt is None else tuple(float(c[i]) for c in tgt)
             member = member_config(config, phys, i) if phys else config
@@ -278,9 +280,9 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
         plant = ModelPlant(config, backend, start=start, model=model, params=phys or None)
         controller = PDController(config, backend, gains=arrays, target=tgt)
         poses, _, _, us = _run(plant, controller, Camera(config, n), n)
-        pose = np.stack([np.stack(p, axis=-1) for p in poses], axis=1)  # (B, n, 3)
+        pose = np.stack([np.stack(p, axis=-1) for p in poses], axis=1)  # (n_batch, n, 3)
         u = np.stack([np.broadcast_to(np.stack(np.broadcast_arrays(*x), axis=-1),
-                                      (B, len(x))) for x in us], axis=1)
+                                      (n_batch, len(x))) for x in us], axis=1)
     p = config.plant
     noises = (p.camera_noise_pos, p.camera_noise_pos, p.camera_noise_heading)
     target_cols = tgt if tgt is not None else config.step.target
@@ -294,8 +296,9 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
 
 @dataclass(frozen=True)
 class ReplayResult:
-    """B open-loop replays of one voltage sequence. t: (K+1,) [s]; pose: (B, K+1, 3)
-    true (x [m], y [m], θ [rad]) at each control sample; model: the model that ran."""
+    """n_batch open-loop replays of one voltage sequence. t: (K+1,) [s]; pose:
+    (n_batch, K+1, 3), the true (x [m], y [m], θ [rad]) at each control sample; model:
+    the model that ran."""
 
     t: np.ndarray
     pose: np.ndarray
@@ -324,10 +327,10 @@ def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | 
     sizes = {len(v) for v in phys.values()}
     if len(sizes) > 1:
         raise ConfigError(f"batch arrays differ in length: {sorted(sizes)}")
-    B = sizes.pop() if sizes else 1
-    phys = {k: np.broadcast_to(v, (B,)) for k, v in phys.items()}
+    n_batch = sizes.pop() if sizes else 1
+    phys = {k: np.broadcast_to(v, (n_batch,)) for k, v in phys.items()}
     model = "paper" if config.plant.model == "paper" else "exact"
-    start = tuple(np.full(B, v) for v in config.step.start)
+    start = tuple(np.full(n_batch, v) for v in config.step.start)
     plant = ModelPlant(config, backend, start=start, model=model, params=phys or None)
     rows = u.tolist()
     poses = []

@@ -100,8 +100,8 @@ def test_decoupled_mapping_acts_like_projection_on_a_symmetric_robot(angles):
     if condition_number(angles) > 50:
         return
     n = len(angles)
-    W = mapping_matrix(angles, L, "decoupled")
-    np.testing.assert_allclose(b_matrix(angles, L) @ W, np.diag([n / 2, n / 2, n * L]),
+    M_map = mapping_matrix(angles, L, "decoupled")
+    np.testing.assert_allclose(b_matrix(angles, L) @ M_map, np.diag([n / 2, n / 2, n * L]),
                                atol=1e-9)
 
 

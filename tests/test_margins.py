@@ -56,7 +56,7 @@ def _hand_loop(config, omega: np.ndarray) -> np.ndarray:
 
     lt = loop_transfer(config)
     T = lt.period
-    plant = control.ss(lt.A, lt.B, lt.C, 0, T)
+    plant = control.ss(lt.A, lt.B_in, lt.C, 0, T)
     pd = control.tf([lt.kp + lt.kd / T, -lt.kd / T], [1, 0], T)
     return np.asarray((pd * plant)(np.exp(1j * omega * T))).ravel()
 
@@ -118,7 +118,7 @@ def test_margins_of_random_stable_loops_hold_by_definition():
         lt = loop_transfer(c)
         T = lt.period
         loop = control.tf([lt.kp + lt.kd / T, -lt.kd / T], [1, 0], T) * \
-            control.ss(lt.A, lt.B, lt.C, 0, T)
+            control.ss(lt.A, lt.B_in, lt.C, 0, T)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             gm, pm, *_ = control.stability_margins(loop, method="frd")

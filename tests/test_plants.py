@@ -136,14 +136,14 @@ def _closed_loop_eigs(config, model: str) -> np.ndarray:
     """Eigenvalues of the continuous PD closed loop linearized at the target (θ = 0)."""
     r = config.robot
     c = config.controller
-    W = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
+    M_map = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
     Kp = np.diag([c.position.kp, c.position.kp, c.heading.kp])
     Kd = np.diag([c.position.kd, c.position.kd, c.heading.kd])
 
     def f(s):
         q, qd = s[:3], s[3:]
         e = -q
-        U = W @ (Kp @ e - Kd @ qd)  # body = world at θ = 0 to first order
+        U = M_map @ (Kp @ e - Kd @ qd)  # body = world at θ = 0 to first order
         return np.concatenate([qd, world_accel(config, q, qd, U, model)])
 
     J = np.zeros((6, 6))
