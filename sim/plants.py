@@ -21,6 +21,7 @@ become ``α R/h_i`` and ``β (R/h_i)²`` (α, β are quoted for the nominal R).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from functools import partial
 from typing import Any, cast
@@ -385,39 +386,44 @@ class PymunkPlant(_WheelBook):
             return
         # Without ripple the summed wheel force is affine in the body velocity:
         # (F_bx, F_by, tau) = α P0^T U - β P0^T P0 ν, so no per-wheel loop is needed.
-        cos, sin = math.cos, math.sin
         (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = self.K
         g0, g1, g2 = (sum(row[i] * U[i] for i in range(self.n)) for row in self.B_in)
-        b, sp, get_v, get_w, get_a, set_f, set_t, step = self._io
+
+        def affine(vbx: float, vby: float, w: float) -> tuple[float, float, float]:
+            return (g0 + k00 * vbx + k01 * vby + k02 * w,
+                    g1 + k10 * vbx + k11 * vby + k12 * w,
+                    g2 + k20 * vbx + k21 * vby + k22 * w)
+
+        self._substeps(affine)
+
+    def _substeps(self, body_force: Callable[[float, float, float],
+                                             tuple[float, float, float]]) -> None:
+        """One control period of Chipmunk substeps. Each reads the body-frame velocity
+        (v_x [m/s], v_y [m/s], ω [rad/s]), applies ``body_force`` of it, the body-frame
+        (F_x [N], F_y [N], τ [N m]), as a world-frame force and torque, and steps."""
+        body, space, get_v, get_w, get_a, set_f, set_t, step = self._io
         dt = self.dt
+        cos, sin = math.cos, math.sin
         for _ in range(self.substeps):
-            v = get_v(b)
+            v = get_v(body)
             vx, vy = v.x, v.y
-            w = get_w(b)
-            th = get_a(b)
+            w = get_w(body)
+            th = get_a(body)
             c, s = cos(th), sin(th)
-            vbx, vby = c * vx + s * vy, -s * vx + c * vy
-            fx = g0 + k00 * vbx + k01 * vby + k02 * w
-            fy = g1 + k10 * vbx + k11 * vby + k12 * w
-            set_f(b, (c * fx - s * fy, s * fx + c * fy))
-            set_t(b, g2 + k20 * vbx + k21 * vby + k22 * w)
-            step(sp, dt)
+            fx, fy, tau = body_force(c * vx + s * vy, -s * vx + c * vy, w)
+            set_f(body, (c * fx - s * fy, s * fx + c * fy))
+            set_t(body, tau)
+            step(space, dt)
 
     def _advance_ripple(self, U: list[float]) -> None:
-        b, sp, get_v, get_w, get_a, set_f, set_t, step = self._io
         dt = self.dt
         dx, dy, L, n = self.dx, self.dy, self.L, self.n
         aU = [self.alpha * u for u in U]
-        beta, cos, sin = self.beta, math.cos, math.sin
+        beta, cos = self.beta, math.cos
         wheel = self.wheel
         phi = self.phi
-        for _ in range(self.substeps):
-            v = get_v(b)
-            vx, vy = v.x, v.y
-            w = get_w(b)
-            th = get_a(b)
-            c, s = cos(th), sin(th)
-            vbx, vby = c * vx + s * vy, -s * vx + c * vy
+
+        def rippled(vbx: float, vby: float, w: float) -> tuple[float, float, float]:
             fx = fy = ft = 0.0
             for i in range(n):
                 v = dx[i] * vbx + dy[i] * vby + L * w
@@ -426,31 +432,23 @@ class PymunkPlant(_WheelBook):
                 fx += dx[i] * f
                 fy += dy[i] * f
                 ft += f
-            set_f(b, (c * fx - s * fy, s * fx + c * fy))
-            set_t(b, L * ft)
-            step(sp, dt)
+            return fx, fy, L * ft
 
+        self._substeps(rippled)
 
     def _advance_traction(self, U: list[float]) -> None:
         """Each substep: rolling/slipping modes, the body's acceleration of that mode
-        (:class:`sim.traction.Contacts`) as one force and torque, Chipmunk's step, then
-        the slipping rims' exponential (exact for the substep's force)."""
+        (:class:`sim.traction.Contacts`) as one force and torque, the slipping rims'
+        exponential (exact for the substep's force), then Chipmunk's step."""
         C = self.C
         aU = [C.alpha * u for u in U]
         self._period_start(U)
-        b, sp, get_v, get_w, get_a, set_f, set_t, step = self._io
         dt, n, beta = self.dt, self.n, C.beta
         mode, w = self.mode, self.w
         m, J = C.mass, C.inertia
         E = math.exp(-beta * dt / C.mw) if C.mw > 0 else 0.0
-        cos, sin = math.cos, math.sin
-        for _ in range(self.substeps):
-            v = get_v(b)
-            vx, vy = v.x, v.y
-            om = get_w(b)
-            th = get_a(b)
-            c, s = cos(th), sin(th)
-            vbx, vby = c * vx + s * vy, -s * vx + c * vy
+
+        def settled(vbx: float, vby: float, om: float) -> tuple[float, float, float]:
             vi = C.speeds(vbx, vby, om)
             for i in range(n):
                 # a slipping rim that caught up grips (with no rim inertia, settle decides)
@@ -459,16 +457,16 @@ class PymunkPlant(_WheelBook):
                     w[i] = vi[i]
             a, f, loads, _ = C.settle(mode, vbx, vby, om, aU)
             self._check_tip(loads)
-            fx, fy = m * a[0], m * a[1]
-            set_f(b, (c * fx - s * fy, s * fx + c * fy))
-            set_t(b, J * a[2])
-            step(sp, dt)
+            # the slipping rims over the substep (they do not act back on the body)
             for i in range(n):
                 if mode[i] != ROLL:
                     w[i] = E * w[i] + (1.0 - E) * (aU[i] - f[i]) / beta
                     self.slip_time[i] += dt
                     self.slipped[i] = True
             self.t += dt
+            return m * a[0], m * a[1], J * a[2]
+
+        self._substeps(settled)
         self._period_end()
 
 
