@@ -66,3 +66,52 @@ def interrupter(offload: Offloader | None, fn: Callable[..., Any]) -> Callable[[
     if offload is None or not isinstance(offload, Offloader):
         return None
     return lambda: offload.cancel(fn)
+
+
+def run_in(offload: Offloader | None, fn: Callable[..., Any], *args: Any,
+           progress: Callable[[float, str], None] | None = None) -> Any:
+    """``fn(*args)`` in ``offload``'s process for ``fn``'s kind, or in this thread when
+    there is no offload (tests, ``--no-offload``); ``progress`` is passed on to ``fn``."""
+    if offload is None:
+        return fn(*args) if progress is None else fn(*args, progress=progress)
+    return offload.run(fn, *args, progress=progress)
+
+
+class RestedJob:
+    """A panel's ``job(config, *extra())`` rerun once the settings have rested: on its own
+    :class:`app.worker.LatestWins` worker (a newer request cancels the running one), in
+    the offload process when there is one. Settings that do not build a config run
+    nothing. ``show(request, result)`` and ``failed(request, exc)`` get the outcome,
+    ``request`` the job's arguments."""
+
+    def __init__(self, job: Callable[..., Any], build_config: Callable[[], Any],
+                 show: Callable[[tuple, Any], None],
+                 failed: Callable[[tuple, BaseException], None],
+                 offload: Offloader | None = None, name: str = "job",
+                 extra: Callable[[], tuple] = tuple) -> None:
+        from sim.errors import OmnitunerError
+
+        from .worker import AfterRest, LatestWins
+
+        def fire() -> None:
+            try:
+                config = build_config()
+            except OmnitunerError:
+                return
+            self.worker.submit((config, *extra()))
+
+        self._rest = AfterRest(fire)
+        self.worker = LatestWins(lambda request: run_in(offload, job, *request), show, failed,
+                                 name=name, interrupt=interrupter(offload, job))
+
+    def schedule(self, delay: float) -> None:
+        """Run once the settings have rested ``delay`` seconds."""
+        self._rest.schedule(delay)
+
+    def cancel(self) -> None:
+        """Drop a scheduled run (not one already computing)."""
+        self._rest.cancel()
+
+    def close(self) -> None:
+        self._rest.close()
+        self.worker.close()

@@ -20,11 +20,9 @@ from viser import uplot
 
 from sim.analysis import AnalysisReport, analysis_report, step_length
 from sim.config import Config
-from sim.errors import OmnitunerError
 
-from ..offload import interrupter
+from ..offload import RestedJob
 from ..views.images import framed, polar_image, polar_labels, stability_image
-from ..worker import AfterRest, LatestWins
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..offload import Offloader
@@ -40,11 +38,8 @@ class AnalysisPanel:
     def __init__(self, gui: viser.GuiApi, build_config: Callable[[], Config],
                  atomic: Callable[[], AbstractContextManager], offload: Offloader | None = None,
                  name: str = "analysis") -> None:
-        self._build_config = build_config
         self._atomic = atomic  # the session's one path to the page (lock + atomic)
-        self._offload = offload  # app.offload.Offloader, or None to compute in-thread
         self.closed = False
-        self._rest = AfterRest(self._fire)
         self.loop = gui.add_dropdown("Loop analysed", ("position", "heading"),
                                      initial_value="position")
         self.summary = gui.add_html("<div id='ot-analysis'>…</div>")
@@ -66,8 +61,9 @@ class AnalysisPanel:
             self.polar = gui.add_image(np.full((300, 300, 3), 255, np.uint8), format="png")
             self.polar_note = gui.add_markdown("")
         self.loop.on_update(lambda _e: self.schedule(0.0))
-        self.worker = LatestWins(self._compute, self._show, self._failed, name=name,
-                                 interrupt=interrupter(offload, analysis_report))
+        # offload: app.offload.Offloader, or None to compute in-thread
+        self.job = RestedJob(analysis_report, build_config, self._show, self._failed,
+                             offload, name, extra=lambda: (str(self.loop.value),))
 
     @staticmethod
     def _scales() -> dict[str, uplot.Scale]:
@@ -94,24 +90,11 @@ class AnalysisPanel:
 
     def schedule(self, delay: float = ANALYSIS_DELAY) -> None:
         """Rerun the analysis once the settings have rested ``delay`` seconds."""
-        self._rest.schedule(delay)
-
-    def _fire(self) -> None:
-        try:
-            config = self._build_config()
-        except OmnitunerError:
-            return
-        self.worker.submit((config, str(self.loop.value)))
-
-    def _compute(self, request) -> AnalysisReport:
-        config, loop = request
-        if self._offload is not None:
-            return self._offload.run(analysis_report, config, loop)
-        return analysis_report(config, loop)
+        self.job.schedule(delay)
 
     def invalid(self, message: str) -> None:
         """The settings are invalid: no analysis runs until they are valid again."""
-        self._rest.cancel()
+        self.job.cancel()
 
     def _show(self, request, out: AnalysisReport) -> None:
         if self.closed:
@@ -186,8 +169,7 @@ class AnalysisPanel:
 
     def close(self) -> None:
         self.closed = True
-        self._rest.close()
-        self.worker.close()
+        self.job.close()
 
 
 def _robot_margins(stable: bool, m: dict, rate_hz: float) -> str:

@@ -16,13 +16,11 @@ import numpy as np
 from viser import uplot
 
 from sim.config import Config
-from sim.errors import OmnitunerError
 from sim.frequency import FrequencyViews, frequency_views
 
-from ..offload import interrupter
+from ..offload import RestedJob
 from ..views.figures import locus_image, nyquist_image
 from ..views.plots import LOG_OMEGA, bode_plots
-from ..worker import AfterRest, LatestWins
 
 FREQUENCY_DELAY = 1.0  # [s] settings at rest before the views are recomputed
 
@@ -46,11 +44,8 @@ class FrequencyPanel:
     def __init__(self, gui, build_config: Callable[[], Config],
                  atomic: Callable[[], AbstractContextManager], offload=None,
                  name: str = "frequency") -> None:
-        self._build_config = build_config
         self._atomic = atomic
-        self._offload = offload
         self.closed = False
-        self._rest = AfterRest(self._fire)
         blank = np.full((240, 320, 3), 255, np.uint8)
         w = np.array([1.0, 10.0])
         with gui.add_folder("Frequency response (position loop)"):
@@ -64,8 +59,8 @@ class FrequencyPanel:
                                             aspect=2.2)
             self.nyquist = gui.add_image(blank, format="png")
             self.locus = gui.add_image(blank, format="png")
-        self.worker = LatestWins(self._compute, self._show, self._failed, name=name,
-                                 interrupt=interrupter(offload, frequency_job))
+        self.job = RestedJob(frequency_job, build_config, self._show, self._failed, offload,
+                             name)
 
     @staticmethod
     def _axes(label: str) -> tuple[uplot.Series, ...]:
@@ -78,23 +73,12 @@ class FrequencyPanel:
         return ((w, z), series), ((w, z), series)
 
     def schedule(self, delay: float = FREQUENCY_DELAY) -> None:
-        self._rest.schedule(delay)
+        self.job.schedule(delay)
 
-    def _fire(self) -> None:
-        try:
-            config = self._build_config()
-        except OmnitunerError:
-            return
-        self.worker.submit(config)
-
-    def _compute(self, config: Config) -> FrequencyPictures:
-        if self._offload is not None:
-            return self._offload.run(frequency_job, config)
-        return frequency_job(config)
-
-    def _show(self, config: Config, out: FrequencyPictures) -> None:
+    def _show(self, request: tuple[Config], out: FrequencyPictures) -> None:
         if self.closed:
             return
+        (config,) = request
         b = out.views.bode
         m = b.margins
         mag, phase = bode_plots(b)
@@ -118,12 +102,11 @@ class FrequencyPanel:
             self.nyquist.image = out.nyquist
             self.locus.image = out.locus
 
-    def _failed(self, config: Config, exc: BaseException) -> None:
+    def _failed(self, request: tuple[Config], exc: BaseException) -> None:
         if not self.closed:
             self.note.content = (f"<div id='ot-bode' style='color:#a4161a'>frequency views "
                                  f"failed: {html.escape(str(exc))}</div>")
 
     def close(self) -> None:
         self.closed = True
-        self._rest.close()
-        self.worker.close()
+        self.job.close()
