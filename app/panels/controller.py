@@ -22,21 +22,20 @@ class ControllerPanel:
     def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
                  inputs: Inputs) -> None:
         self.inputs = inputs
+
+        def slider(name: str, key: str, initial: float, unit: str):
+            """A slider labelled ``name [unit]`` over the range of ``controller.<key>``."""
+            return inputs.slider(gui, f"{name} [{unit}]", f"controller.{key}", initial, unit,
+                                 name)
+
         with gui.add_folder("Controller"):
-            self.kp = inputs.slider(gui, "Position Kp [V/m]", "controller.position.kp", 60.0,
-                                    "V/m", "Position Kp")
-            self.kd = inputs.slider(gui, "Position Kd [V·s/m]", "controller.position.kd", 4.0,
-                                    "V·s/m", "Position Kd")
-            self.limit = inputs.slider(gui, "Position limit [V]", "controller.position.limit",
-                                       10.0, "V", "Position limit")
-            self.kp_h = inputs.slider(gui, "Heading Kp [V/rad]", "controller.heading.kp", 6.0,
-                                      "V/rad", "Heading Kp")
-            self.kd_h = inputs.slider(gui, "Heading Kd [V·s/rad]", "controller.heading.kd", 0.3,
-                                      "V·s/rad", "Heading Kd")
-            self.limit_h = inputs.slider(gui, "Heading limit [V]", "controller.heading.limit",
-                                         4.0, "V", "Heading limit")
-            self.rate = inputs.slider(gui, "Control rate [Hz]", "controller.rate_hz", 50.0,
-                                      "Hz", "Control rate")
+            self.kp = slider("Position Kp", "position.kp", 60.0, "V/m")
+            self.kd = slider("Position Kd", "position.kd", 4.0, "V·s/m")
+            self.limit = slider("Position limit", "position.limit", 10.0, "V")
+            self.kp_h = slider("Heading Kp", "heading.kp", 6.0, "V/rad")
+            self.kd_h = slider("Heading Kd", "heading.kd", 0.3, "V·s/rad")
+            self.limit_h = slider("Heading limit", "heading.limit", 4.0, "V")
+            self.rate = slider("Control rate", "rate_hz", 50.0, "Hz")
             self.mapping = gui.add_dropdown("Mapping", MAPPINGS, initial_value="projection",
                                             hint="projection: the paper's W-blocks (eq. 32); "
                                             "decoupled: B⁺[(N/2)F; N L W_θ]; compensated: "
