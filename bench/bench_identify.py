@@ -12,8 +12,6 @@ repeats.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -22,7 +20,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from _timing import interleaved_medians  # noqa: E402
+from _timing import interleaved_medians, json_line, timing_parser  # noqa: E402
 
 from sim import load_preset, simulate  # noqa: E402
 from sim.identify import controller_voltages, identify, log_config  # noqa: E402
@@ -33,10 +31,7 @@ TARGET_S = 3.0  # [s] the issue's bound for this fit
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
+    args = timing_parser(__doc__).parse_args()
     config = load_preset("robopersia-2005")
     log = read_log(ROOT / "static" / "example-log.csv", config.controller.rate_hz)
     exact = load_preset("robopersia-2005", ["plant.model=exact", "step.duration=3"])
@@ -53,9 +48,8 @@ def main() -> int:
     res = identify(log, config)
     ratio = med["identify"] / med["simulate"]
     if args.json:
-        print(json.dumps({**{f"{k}_s": v for k, v in med.items()}, "ratio_to_simulate": ratio,
-                          "batch_simulations": res.simulations, "samples": log.samples,
-                          "repeats": args.repeats}))
+        print(json_line(med, args.repeats, ratio_to_simulate=ratio,
+                        batch_simulations=res.simulations, samples=log.samples))
         return 0
     print(f"median of {args.repeats}, {log.samples} samples, fit alpha, beta, latency:")
     print(f"  identify                        {med['identify']:7.3f} s  "

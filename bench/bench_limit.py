@@ -10,15 +10,13 @@ over interleaved repeats. Baselines in the same run: a 7 s step response on ``ex
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from _timing import interleaved_medians  # noqa: E402
+from _timing import interleaved_medians, json_line, timing_parser  # noqa: E402
 
 from sim import load_preset, simulate  # noqa: E402
 from sim.frequency import frequency_views  # noqa: E402
@@ -30,10 +28,7 @@ TARGETS = {"limit": 2.0, "track_7s": 0.050, "frequency_views": 0.200}  # [s]
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
+    args = timing_parser(__doc__).parse_args()
     config = load_preset("robopersia-2005")
     exact7 = load_preset("robopersia-2005", ["plant.model=exact", "step.duration=7"])
     path = builtin_path("figure8", 1.0, 3.5, exact7)
@@ -48,8 +43,7 @@ def main() -> int:
     med = interleaved_medians(jobs, args.repeats)
     t_min = minimum_time(config).t_min
     if args.json:
-        print(json.dumps({**{f"{k}_s": v for k, v in med.items()}, "t_min_s": t_min,
-                          "repeats": args.repeats}))
+        print(json_line(med, args.repeats, t_min_s=t_min))
         return 0
     print(f"median of {args.repeats}:")
     print(f"  limit, default step (t_min {t_min:.2f} s)   {med['limit']:8.3f} s"

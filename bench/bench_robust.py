@@ -16,7 +16,6 @@ On robopersia-2005 (the batch runs its ``exact`` model), medians over interleave
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -25,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from _timing import interleaved_medians  # noqa: E402
+from _timing import interleaved_medians, timing_parser  # noqa: E402
 
 from sim import load_preset  # noqa: E402
 from sim.executors import DaskExecutor, LocalExecutor, SerialExecutor  # noqa: E402
@@ -37,11 +36,9 @@ BOX = ("motor.u_max=10.8:12.6", "robot.mass=2.5:3.5", "plant.camera_latency=0:2"
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
+    ap = timing_parser(__doc__, repeats=5)
     ap.add_argument("--big-repeats", type=int, default=3)
     ap.add_argument("--samples", type=int, default=10_000)
-    ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     config = load_preset("robopersia-2005")
     box = Box(tuple(parse_vary(t, config) for t in BOX))

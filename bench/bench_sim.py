@@ -11,11 +11,10 @@ Reports medians over repeats, interleaved so that machine noise hits all alike.
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
-from _timing import interleaved_medians
+from _timing import interleaved_medians, timing_parser
 
 from sim import load_preset, simulate, simulate_batch
 from sim.controller import PDController
@@ -29,10 +28,8 @@ def _solve_ivp_response(config) -> None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=15)
+    ap = timing_parser(__doc__, repeats=15)
     ap.add_argument("--batch", type=int, default=1000)
-    ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
     exact = load_preset("robopersia-2005", ["plant.model=exact", "step.duration=3"])

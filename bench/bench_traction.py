@@ -12,10 +12,9 @@ step). Also pymunk with and without traction, for the record. Target: traction o
 
 from __future__ import annotations
 
-import argparse
 import json
 
-from _timing import interleaved_medians
+from _timing import interleaved_medians, timing_parser
 
 from sim import load_preset, simulate
 
@@ -23,10 +22,7 @@ TARGET_RATIO = 3.0
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=15)
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
+    args = timing_parser(__doc__, repeats=15).parse_args()
 
     def cfg(*extra):
         return load_preset("robopersia-2005", ["step.duration=3", *extra])

@@ -8,14 +8,12 @@ Times the automatic procedure for both loops, a 60 x 60 Kp-Kd stability map and 
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from _timing import interleaved_medians  # noqa: E402
+from _timing import interleaved_medians, json_line, timing_parser  # noqa: E402
 
 from sim import load_preset  # noqa: E402
 from sim.linear import stability_map  # noqa: E402
@@ -23,10 +21,7 @@ from sim.tuning import Specs, direction_sweep, tune  # noqa: E402
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
+    args = timing_parser(__doc__).parse_args()
     config = load_preset("robopersia-2005")
     specs = Specs(rise_time=0.4, overshoot_pct=10.0)
     jobs = {
@@ -37,8 +32,7 @@ def main() -> int:
     med = interleaved_medians(jobs, args.repeats)
     trials = len(tune(config, specs, "both").trials)
     if args.json:
-        print(json.dumps({**{f"{k}_s": v for k, v in med.items()}, "tune_trials": trials,
-                          "repeats": args.repeats}))
+        print(json_line(med, args.repeats, tune_trials=trials))
         return 0
     print(f"median of {args.repeats}:")
     print(f"  automatic procedure, both loops  {med['tune_both']:6.3f} s  ({trials} trials)"
