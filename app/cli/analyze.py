@@ -49,5 +49,5 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def register(sub) -> None:
     p = sub.add_parser("analyze", help="poles, damping and margins of the linearized loop")
     common.add_config_args(p)
-    p.add_argument("--json", action="store_true", help="print JSON")
+    common.add_json_arg(p)
     p.set_defaults(func=cmd_analyze)

@@ -129,6 +129,26 @@ def add_box_args(p: argparse.ArgumentParser, samples: int = 16) -> None:
     add_executor_args(p)
 
 
+def add_robust_args(p: argparse.ArgumentParser, judged: str) -> None:
+    """``--robust`` (its help: ``judged`` over the box) and the box arguments."""
+    p.add_argument("--robust", action="store_true", help=f"{judged} over the --vary box")
+    add_box_args(p)
+
+
+def check_robust(args: argparse.Namespace, config) -> None:
+    """``--robust`` needs a box and a box needs ``--robust``; with both, every box flag is
+    checked (the box sampled once, here) before any worker starts."""
+    from sim.errors import OmnitunerError
+
+    if args.robust and not has_box(args):
+        raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI, "
+                             "e.g. --vary motor.u_max=10.8:12.6")
+    if has_box(args) and not args.robust:
+        raise OmnitunerError("--vary and --vary-from need --robust")
+    if args.robust:
+        sampled_from(args, config, None)
+
+
 def executor_from(args: argparse.Namespace):
     from sim.executors import make_executor
 

@@ -130,5 +130,5 @@ def register(sub) -> None:
                    "robot.inertia, plant.camera_latency (default: %(default)s)")
     p.add_argument("--save-preset", default=None, metavar="NAME",
                    help="save a preset with the fitted values and a note on the fit")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    common.add_json_arg(p)
     p.set_defaults(func=cmd_identify)

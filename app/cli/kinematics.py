@@ -36,5 +36,5 @@ def register(sub) -> None:
     p = sub.add_parser("kinematics", help="P(theta), B+ and the condition number of a layout")
     common.add_config_args(p)
     p.add_argument("--theta", type=common.number, default=0.0, help="heading [rad] (default 0)")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    common.add_json_arg(p)
     p.set_defaults(func=cmd_kinematics)

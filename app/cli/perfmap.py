@@ -31,12 +31,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     config = common.config_from(args)
     specs = common.specs_from(args)
     kp_range, kd_range = _range(args.kp_range, "--kp-range"), _range(args.kd_range, "--kd-range")
-    if args.robust and not common.has_box(args):
-        raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI")
-    if common.has_box(args) and not args.robust:
-        raise OmnitunerError("--vary needs --robust")
-    if args.robust:
-        common.sampled_from(args, config, None)  # every flag checked before workers start
+    common.check_robust(args, config)
     with common.executor_from(args) as executor:
         sampled = common.sampled_from(args, config, executor) if args.robust else None
         result = performance_map(config, args.loop, args.n, specs, kp_range, kd_range,
@@ -74,8 +69,6 @@ def register(sub) -> None:
     p.add_argument("--kd-range", default=None, metavar="LO:HI",
                    help="Kd span (default: the gain limits)")
     common.add_spec_args(p)
-    p.add_argument("--robust", action="store_true",
-                   help="each cell's worst case over the --vary box")
-    common.add_box_args(p)
+    common.add_robust_args(p, "each cell's worst case")
     common.add_json_arg(p)
     p.set_defaults(func=cmd_map)

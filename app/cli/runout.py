@@ -115,5 +115,5 @@ def register(sub) -> None:
                    help="roller profile (default chord: the paper's formula)")
     p.add_argument("--roller-radius-mm", type=common.number, default=None,
                    help="round profile: roller radius [mm] (default: touching rollers)")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    common.add_json_arg(p)
     p.set_defaults(func=cmd_runout)

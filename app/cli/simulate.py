@@ -98,5 +98,5 @@ def register(sub) -> None:
     p.add_argument("--open-loop", action="store_true",
                    help="hold --voltages for step.duration, no controller")
     p.add_argument("--voltages", help="open-loop wheel voltages U1,U2,... [V]")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    common.add_json_arg(p)
     p.set_defaults(func=cmd_simulate)

@@ -15,17 +15,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     config = common.config_from(args)
     specs = common.specs_from(args)
+    common.check_robust(args, config)
     if args.robust:
-        if not common.has_box(args):
-            raise OmnitunerError("--robust needs at least one --vary KEY=LO:HI, "
-                                 "e.g. --vary motor.u_max=10.8:12.6")
-        common.sampled_from(args, config, None)  # every flag checked before workers start
         with common.executor_from(args) as executor:
             result = tune(config, specs, args.loop,
                           sampled=common.sampled_from(args, config, executor))
     else:
-        if common.has_box(args) or args.scheduler or args.executor != "local":
-            raise OmnitunerError("--vary, --executor and --scheduler need --robust")
+        if args.scheduler or args.executor != "local":
+            raise OmnitunerError("--executor and --scheduler need --robust")
         result = tune(config, specs, args.loop)
     if args.json:
         print(common.dump(result.to_dict()))
@@ -53,8 +50,6 @@ def register(sub) -> None:
     common.add_config_args(p)
     p.add_argument("--loop", choices=("position", "heading", "both"), default="both")
     common.add_spec_args(p)
-    p.add_argument("--robust", action="store_true",
-                   help="judge each trial by its worst sample over the --vary box")
-    common.add_box_args(p)
-    p.add_argument("--json", action="store_true", help="print JSON")
+    common.add_robust_args(p, "judge each trial by its worst sample")
+    common.add_json_arg(p)
     p.set_defaults(func=cmd_tune)
