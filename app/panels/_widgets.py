@@ -1,5 +1,6 @@
 """What the panels share: number widgets whose ranges and steps come from
-:mod:`sim.limits`, and the one gate every value from the page passes before it counts.
+:mod:`sim.limits`, the one gate every value from the page passes before it counts, and
+the samples of the Uncertainty folder's box (:func:`box_samples`).
 
 The page sends a number box's value on every keystroke, so typing 100 over 60 would
 arrive as 1, 10, 100. :data:`COMMIT_JS`, run once in each page, holds a typed value
@@ -19,7 +20,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from sim.errors import OmnitunerError
 from sim.limits import LIMITS, Range
+from sim.robust import Box, Sampled, sample_box
 
 #: A typed value counts once the typing has rested this long [ms] (or on Enter / blur).
 TYPING_REST_MS = 1200
@@ -70,6 +73,15 @@ def install_commit_script(client) -> None:
     from viser import _messages
 
     client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=COMMIT_JS))
+
+
+def box_samples(config, box: tuple[Box, int, int] | None, what: str) -> Sampled:
+    """The samples of the Uncertainty folder's ``box`` (box, samples, seed) for ``what``
+    (e.g. "robust tuning"), or an error saying ``what`` needs a row in the folder."""
+    if box is None:
+        raise OmnitunerError(f"{what} needs a row in the Uncertainty folder")
+    b, samples, seed = box
+    return sample_box(config, b, samples, seed)
 
 
 def hook(handles: list[Any], on_change: Callable[[], None]) -> None:

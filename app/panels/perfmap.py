@@ -23,12 +23,13 @@ from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.limits import gain_limits
 from sim.perfmap import DEFAULT_N
-from sim.robust import Box, sample_box
+from sim.robust import Box
 from sim.tuning import LOOPS, Specs
 
-from ..offload import interrupter
+from ..offload import interrupter, run_in
 from ..views.perfmap import MapView, best_cells, map_view
 from ..worker import LatestWins
+from ._widgets import box_samples
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..offload import Offloader
@@ -68,14 +69,8 @@ class PerfMapPanel:
     def request(self) -> None:
         try:
             config, specs = self._build_config(), self._specs()
-            sampled = None
-            if self.robust.value:
-                box = self._box(config)
-                if box is None:
-                    raise OmnitunerError("the worst case needs a row in the Uncertainty "
-                                         "folder")
-                b, samples, seed = box
-                sampled = sample_box(config, b, samples, seed)
+            sampled = (box_samples(config, self._box(config), "the worst case")
+                       if self.robust.value else None)
         except OmnitunerError as exc:
             self.status.content = _status(str(exc), False)
             return
@@ -95,9 +90,7 @@ class PerfMapPanel:
         return ((max(a, kp_lim.lo), min(b, kp_lim.hi)), (max(c, kd_lim.lo), min(d, kd_lim.hi)))
 
     def _compute(self, request) -> MapView:
-        if self._offload is not None:
-            return self._offload.run(map_view, *request)
-        return map_view(*request)
+        return run_in(self._offload, map_view, *request)
 
     def _show(self, request, view: MapView) -> None:
         if self.closed:

@@ -29,7 +29,7 @@ from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult
 from sim.robotlog import POSE_TYPES, VOLTAGE_TYPE, RobotLog, bag_topics, read_log
 
 from ..jobs import JobCancelled, fit_job
-from ..offload import Offloader, interrupter
+from ..offload import Offloader, interrupter, run_in
 from ..worker import LatestWins
 
 #: Largest log upload accepted [bytes] (a CSV or a zipped bag).
@@ -237,9 +237,7 @@ class RobotDataPanel:
         seq, log, config, keys = request
         if self._stale(seq):
             raise JobCancelled("replaced by a newer request")
-        if self._offload is None:
-            return fit_job(log, config, keys, progress=self._progress)
-        return self._offload.run(fit_job, log, config, keys, progress=self._progress)
+        return run_in(self._offload, fit_job, log, config, keys, progress=self._progress)
 
     def _progress(self, fraction: float, text: str) -> None:
         self.progress.value = max(2.0, min(100.0, 100.0 * fraction))

@@ -21,7 +21,7 @@ import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
-from sim.robust import Box, sample_box
+from sim.robust import Box
 from sim.simulate import SimResult
 from sim.tuning import (
     LOOPS,
@@ -29,13 +29,14 @@ from sim.tuning import (
     Specs,
     TuneResult,
     describe_change,
-    ghost_trials,
     loop_metrics,
     step_size,
-    tune,
 )
 
+from ..jobs import tune_job
+from ..offload import interrupter, run_in
 from ..worker import LatestWins
+from ._widgets import box_samples
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..offload import Offloader
@@ -111,9 +112,6 @@ class TunePanel:
         self.loop.on_update(lambda _e: self.s.refresh())
         self.a_run.on_click(lambda _e: self._run_auto())
         self.a_choice.on_click(lambda e: self._auto_choice(e.target.value))
-        from ..jobs import tune_job
-        from ..offload import interrupter
-
         self.worker = LatestWins(self._tune, self._tuned, self._tune_failed, name=name,
                                  interrupt=interrupter(hooks.offload, tune_job))
         self.locked: str | None = None  # the loop whose Kd is held at 0
@@ -269,12 +267,7 @@ class TunePanel:
         try:
             config, specs = self.s.build_config(), self.specs()
             if self.a_robust.value:
-                box = self.s.uncertainty(config)
-                if box is None:
-                    raise OmnitunerError("robust tuning needs a row in the Uncertainty "
-                                         "folder")
-                b, samples, seed = box
-                sampled = sample_box(config, b, samples, seed)
+                sampled = box_samples(config, self.s.uncertainty(config), "robust tuning")
         except OmnitunerError as exc:
             self.a_status.content = self._status_html(str(exc), False)
             return
@@ -293,14 +286,10 @@ class TunePanel:
             with self.s.page():
                 self.a_progress.value = round(100.0 * frac, 1)
 
-        if self.s.offload is not None:
-            # in the session's tuning process: cancelled by a newer run, time-limited
-            from ..jobs import tune_job
-
-            return self.s.offload.run(tune_job, config, specs, loop, sampled,
-                                      progress=progress)
-        result = tune(config, specs, loop, progress, sampled)
-        return result, ghost_trials(config, result)
+        # in the session's tuning process (cancelled by a newer run, time-limited) when
+        # there is one
+        return run_in(self.s.offload, tune_job, config, specs, loop, sampled,
+                      progress=progress)
 
     def _tuned(self, request, out) -> None:
         with self.s.page():
