@@ -409,7 +409,7 @@ class TuningSession:
     def _identifiable_handles(self) -> dict:
         return {"motor.alpha": self.motor.alpha, "motor.beta": self.motor.beta,
                 "robot.mass": self.robot.mass, "robot.inertia": self.robot.inertia,
-                "plant.camera_latency": self.plant.latency}
+                "plant.camera_latency": self.plant.latency, "plant.friction_mu": self.plant.mu}
 
     def _show_log(self, log: RobotLog | None) -> None:
         """Draw a robot log beside the simulation; the step follows the logged move."""

@@ -4,8 +4,11 @@ Fits alpha, beta and the camera latency to the shipped 3 s log at 50 Hz
 (``static/example-log.csv``, made by the project's own pymunk plant), starting from
 the ``robopersia-2005`` preset. Baseline in the same run: one plain closed-loop
 ``simulate`` of the same 3 s on ``exact``; also one batch replay (the fit's unit of
-work: the parameter set and its 4 central perturbations). Medians over interleaved
-repeats.
+work: the parameter set and its 4 central perturbations). Then the slipping log
+(``static/example-log-slip.csv``, the same robot on a floor with friction 0.4) fitted
+on the traction plant for alpha, beta, the friction coefficient and the latency,
+against one closed-loop ``simulate`` of 3 s on ``exact`` with traction on. Medians over
+interleaved repeats.
 
     python bench/bench_identify.py [--repeats 7] [--json]
 """
@@ -42,19 +45,30 @@ def main() -> int:
     exact = load_preset("robopersia-2005", ["plant.model=exact", "step.duration=3"])
     base = log_config(config, log)
     u = controller_voltages(log, base)
+    slip_config = load_preset("robopersia-2005", ["plant.traction=on"])
+    slip_log = read_log(ROOT / "static" / "example-log-slip.csv", config.controller.rate_hz)
+    slip_fit = "motor.alpha,motor.beta,plant.friction_mu,plant.camera_latency"
+    exact_slip = load_preset("robopersia-2005", ["plant.model=exact", "step.duration=3",
+                                                 "plant.traction=on"])
     params = {"motor.alpha": 1.4543 * np.exp([0, 1e-5, -1e-5, 0, 0]),
               "motor.beta": 9.094 * np.exp([0, 0, 0, 1e-5, -1e-5])}
     jobs = {
         "identify": lambda: identify(log, config),
         "simulate": lambda: simulate(exact),
         "replay_batch": lambda: replay_batch(base, u, params),
+        "identify_slip": lambda: identify(slip_log, slip_config, slip_fit),
+        "simulate_traction": lambda: simulate(exact_slip),
     }
     med = interleaved_medians(jobs, args.repeats)
     res = identify(log, config)
+    slip = identify(slip_log, slip_config, slip_fit)
     ratio = med["identify"] / med["simulate"]
+    ratio_slip = med["identify_slip"] / med["simulate_traction"]
     if args.json:
         print(json.dumps({**{f"{k}_s": v for k, v in med.items()}, "ratio_to_simulate": ratio,
                           "batch_simulations": res.simulations, "samples": log.samples,
+                          "slip_ratio_to_simulate": ratio_slip,
+                          "slip_batch_simulations": slip.simulations,
                           "repeats": args.repeats}))
         return 0
     print(f"median of {args.repeats}, {log.samples} samples, fit alpha, beta, latency:")
@@ -63,6 +77,11 @@ def main() -> int:
           f"target <= {TARGET_S:g} s")
     print(f"  baseline: one simulate (exact)  {med['simulate'] * 1000:7.2f} ms")
     print(f"  one batch replay (5 members)    {med['replay_batch'] * 1000:7.2f} ms")
+    print("slipping log, traction plant, fit alpha, beta, friction, latency:")
+    print(f"  identify                        {med['identify_slip']:7.3f} s  "
+          f"({slip.simulations} batch replays of 9 members, {ratio_slip:.0f}x one simulate)")
+    print(f"  baseline: one simulate (exact, traction) "
+          f"{med['simulate_traction'] * 1000:7.2f} ms")
     return 0
 
 

@@ -52,13 +52,17 @@ from .config import Config
 from .controller import PDController
 from .errors import ConfigError, LogError, OmnitunerError
 from .limits import LIMITS
-from .plants import PARAM_KEYS
+from .plants import PARAM_KEYS, TRACTION_PARAM_KEYS
 from .robotlog import RobotLog
 from .simulate import replay_batch, simulate
 
 LATENCY = "plant.camera_latency"
-#: Keys ``--fit`` accepts: the plant's constants and the camera latency.
-FIT_KEYS = PARAM_KEYS + (LATENCY,)
+MU = "plant.friction_mu"
+#: The constants fitted continuously (on a log scale), in the order of the fit.
+CONTINUOUS_KEYS = PARAM_KEYS + TRACTION_PARAM_KEYS
+#: Keys ``--fit`` accepts: the plant's constants, the floor's friction coefficient
+#: (with ``plant.traction`` on) and the camera latency.
+FIT_KEYS = CONTINUOUS_KEYS + (LATENCY,)
 DEFAULT_FIT = ("motor.alpha", "motor.beta", LATENCY)
 #: Fitted together these are not identifiable from poses (only ratios to α are).
 SCALE_KEYS = ("motor.alpha", "robot.mass", "robot.inertia")
@@ -67,11 +71,15 @@ RATIOS = (("robot.mass", "robot.mass/motor.alpha"),
           ("robot.inertia", "robot.inertia/motor.alpha"),
           ("motor.beta", "motor.beta/motor.alpha"))
 UNITS = {"motor.alpha": "N/V", "motor.beta": "kg/s", "robot.mass": "kg",
-         "robot.inertia": "kg m^2", LATENCY: "frames",
+         "robot.inertia": "kg m^2", MU: "-", LATENCY: "frames",
          "robot.mass/motor.alpha": "kg V/N", "robot.inertia/motor.alpha": "kg m^2 V/N",
          "motor.beta/motor.alpha": "V s/m"}
 
 FD_STEP = 1e-5  # [-] central-difference step in log(parameter)
+#: ... on the traction plant, whose mode switches are located to about 1e-7 s: a step
+#: that small would difference the location's error, so a larger one (its truncation
+#: error, ~ step² / 6 relative, is still far below the noise) [-].
+TRACTION_FD_STEP = 1e-3
 CONFIDENCE = 0.95
 MIN_SAMPLES = 10  # [-] fewest log rows a fit accepts
 MAX_ROUNDS = 6  # [-] alternations between the constants and the latency
@@ -83,6 +91,8 @@ START_BOUND = (0.05, 0.2)
 #: Starting weights when the config has no camera noise: 1 mm and 0.01 rad.
 NOISE_GUESS = (1e-3, 1e-2)
 NOISE_FLOOR = 1e-9  # [m], [rad]: a noise-free log still gets finite weights
+#: Residuals (position, rms) beyond this are not a camera's noise: the fit warns [m].
+MISFIT_NOISE = 5e-3
 #: A fitted value whose relative std exceeds this gets a warning [-].
 POOR_REL_STD = 0.10
 #: A direction in log-parameter space this uncertain (std, a factor e) is not identified.
@@ -255,6 +265,7 @@ class _Problem:
         self.progress = progress
         self._frames: dict[int, np.ndarray] = {}
         self.fitted_at: tuple[bytes, int] | None = None  # (x, latency) of the last fit
+        self.fd_step = TRACTION_FD_STEP if config.plant.traction else FD_STEP
 
     def frames(self, latency: int) -> np.ndarray:
         """Index of the true sample each camera frame shows, max(0, k - latency)."""
@@ -272,7 +283,7 @@ class _Problem:
         for j in range(len(phi)):
             for sign in (1.0, -1.0):
                 q = phi.copy()
-                q[j] += sign * FD_STEP
+                q[j] += sign * self.fd_step
                 members.append(q)
         if len(phi):
             pose = replay_batch(self.config, self.u, self.to_params(np.array(members))).pose
@@ -323,7 +334,7 @@ class _Problem:
         cols = []
         if len(phi):
             r = self.weighted(self.raw(self.moved(pose[1:], delta), latency))
-            cols.append(((r[0::2] - r[1::2]) / (2 * FD_STEP)).T)
+            cols.append(((r[0::2] - r[1::2]) / (2 * self.fd_step)).T)
         q = self.moved(pose[0], delta)[self.frames(latency)]
         rx, ry = q[:, 0] - self.p0[0] - delta[0], q[:, 1] - self.p0[1] - delta[1]
         zero, one = np.zeros(self.n), np.ones(self.n)
@@ -447,7 +458,8 @@ def _estimates(phi: np.ndarray, Jw: np.ndarray, s2: float, tq: float, names: lis
                                 f"(± {100 * e.std / e.value:.0f} %)")
     if structural:
         identifiable = False
-        combos = {n: e for n, e in est.items() if e.value is not None}
+        ratios = {n for _, n in RATIOS}
+        combos = {n: e for n, e in est.items() if e.value is not None and n in ratios}
         text = ", ".join(f"{n} = {e.value:.4g} {UNITS[n]}" for n, e in combos.items())
         anchor = (f"the assumed motor.beta = {base.motor.beta:g} kg/s"
                   if "motor.beta" not in cont else "nothing the log holds")
@@ -456,7 +468,7 @@ def _estimates(phi: np.ndarray, Jw: np.ndarray, s2: float, tq: float, names: lis
             "robot.mass/motor.alpha, robot.inertia/motor.alpha and motor.beta/motor.alpha "
             f"({text}); motor.alpha, robot.mass and robot.inertia together would rest on "
             f"{anchor}: weigh the robot and fit without robot.mass")
-        fitted.update({k: Estimate(None, None, None) for k in cont})
+        fitted.update({k: est.get(k, Estimate(None, None, None)) for k in cont})
     else:
         fitted.update(est)
     return fitted, combos, identifiable
@@ -472,17 +484,10 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     keys = parse_fit(fit)
     base = log_config(config, log)
     log = log.with_times(np.arange(log.samples) * base.controller.period)
-    cont = [k for k in PARAM_KEYS if k in keys]
+    cont = [k for k in CONTINUOUS_KEYS if k in keys]
     fit_latency = LATENCY in keys
     initial: dict[str, Any] = {k: _value(base, k) for k in keys}
-    warnings: list[str] = []
-    u = np.asarray(log.voltages, dtype=float) if log.open_loop else controller_voltages(log, base)
-    if log.open_loop and np.any(np.abs(u) > base.motor.u_max + 1e-9):
-        warnings.append(f"the log holds voltages beyond motor.u_max = {base.motor.u_max:g} V; "
-                        "they are replayed as logged")
-    if base.plant.traction or base.plant.walls:
-        warnings.append("the fit's model has no wheel slip and no walls (plant.traction and "
-                        "plant.walls are not modelled): a log with slip or contact fits worse")
+    u, warnings = _known_input(log, base, keys)
     structural = all(k in cont for k in SCALE_KEYS)
     names, phi0, to_params, (lo, hi) = _parametrization(base, cont, structural)
     p_lim, t_lim = START_BOUND
@@ -523,7 +528,16 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     final = {k: float(v[0]) for k, v in to_params(phi[None, :]).items()} if len(phi) else {}
     if fit_latency:
         fitted[LATENCY] = _latency_estimate(costs, lat)
+    if MU in keys:
+        _check_slip(prob, phi, fitted, warnings)
     fitted = {k: fitted[k] for k in keys if k in fitted}
+    if prob.sigma[0] > MISFIT_NOISE:
+        hint = ("" if base.plant.traction else
+                "; a start that slips fits with --set plant.traction=on and "
+                "plant.friction_mu in --fit")
+        warnings.append(f"the residuals ({1000 * prob.sigma[0]:.3g} mm rms) are far above a "
+                        "camera's noise: the model misses something the log holds (the gains "
+                        f"or layout the robot ran, walls, wheel slip{hint})")
     fitted_config = _with_values(config, final, lat)
     camera = prob.camera(x, lat)
     camera0 = prob.camera(x0, lat0)
@@ -547,8 +561,42 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
         samples=log.samples, noise=(float(prob.sigma[0]), float(prob.sigma[1])), start=start,
         combinations=combos, config=fitted_config, predicted=_ro(camera),
         predicted_initial=_ro(camera0), voltages=_ro(u), open_loop=log.open_loop,
-        model="paper" if base.plant.model == "paper" else "exact",
+        model=("paper" if base.plant.model == "paper" else
+               "exact+traction" if base.plant.traction else "exact"),
         simulations=prob.simulations)
+
+
+def _check_slip(prob: _Problem, phi: np.ndarray, fitted: dict[str, Estimate],
+                warnings: list[str]) -> None:
+    """μ is seen only while a wheel slips: without slip in the fitted replay the log
+    bounds μ from below only, so no value is claimed."""
+    members = prob.to_params(phi[None, :]) if len(phi) else None
+    slip = replay_batch(prob.config, prob.u, members).slip_time
+    if slip is not None and float(np.max(slip)) > 0.0:
+        return
+    mu = fitted.get(MU)
+    floor = f" (μ ≥ about {mu.value:.3g})" if mu is not None and mu.value else ""
+    fitted[MU] = Estimate(None, None, None)
+    warnings.append(f"not identifiable: no wheel slips in the fitted replay, so the log "
+                    f"bounds {MU} from below only{floor}: log a start hard enough to slip")
+
+
+def _known_input(log: RobotLog, base: Config, keys: tuple[str, ...]
+                 ) -> tuple[np.ndarray, list[str]]:
+    """The voltages the fit replays (logged, or the controller's), with the warnings the
+    log and the settings call for; refuses a friction fit without the traction plant."""
+    if MU in keys and not base.plant.traction:
+        raise ConfigError(f"fitting {MU} needs plant.traction=on (the plant without "
+                          "traction never slips, so the log says nothing of the friction)")
+    warnings: list[str] = []
+    u = np.asarray(log.voltages, dtype=float) if log.open_loop else controller_voltages(log, base)
+    if log.open_loop and np.any(np.abs(u) > base.motor.u_max + 1e-9):
+        warnings.append(f"the log holds voltages beyond motor.u_max = {base.motor.u_max:g} V; "
+                        "they are replayed as logged")
+    if base.plant.walls:
+        warnings.append("the fit's model has no walls (plant.walls is not modelled): a log "
+                        "with contact fits worse")
+    return u, warnings
 
 
 def _closed_loop_rms(config: Config, z: np.ndarray, latency: int,
@@ -570,19 +618,25 @@ def _parametrization(base: Config, cont: list[str], structural: bool):
     if structural:
         # Only the ratios to α are determined: fit log(m/α), log(J/α), log(β/α); anchor
         # the scale on β if it is not fitted, else on α.
-        names = [n for _, n in RATIOS]
-        phi0 = np.log([r0.mass / m0.alpha, r0.inertia / m0.alpha, m0.beta / m0.alpha])
+        # The friction coefficient (if fitted) follows the ratios as itself.
+        extra = [k for k in cont if k in TRACTION_PARAM_KEYS]
+        names = [n for _, n in RATIOS] + extra
+        phi0 = np.log([r0.mass / m0.alpha, r0.inertia / m0.alpha, m0.beta / m0.alpha]
+                      + [float(_value(base, k)) for k in extra])
         anchor_beta = "motor.beta" not in cont
 
         def to_params(phis: np.ndarray) -> dict[str, np.ndarray]:
-            rm, rj, rb = np.exp(phis).T
+            values = np.exp(phis)
+            rm, rj, rb = values[:, :3].T
             alpha = m0.beta / rb if anchor_beta else np.full(len(rb), m0.alpha)
-            return {"motor.alpha": alpha, "motor.beta": rb * alpha, "robot.mass": rm * alpha,
-                    "robot.inertia": rj * alpha}
+            out = {"motor.alpha": alpha, "motor.beta": rb * alpha, "robot.mass": rm * alpha,
+                   "robot.inertia": rj * alpha}
+            out.update({k: values[:, 3 + j] for j, k in enumerate(extra)})
+            return out
 
         a = LIMITS["motor.alpha"]
-        lo = np.log([LIMITS[k].lo / a.hi for k, _ in RATIOS])
-        hi = np.log([LIMITS[k].hi / a.lo for k, _ in RATIOS])
+        lo = np.log([LIMITS[k].lo / a.hi for k, _ in RATIOS] + [LIMITS[k].lo for k in extra])
+        hi = np.log([LIMITS[k].hi / a.lo for k, _ in RATIOS] + [LIMITS[k].hi for k in extra])
         return names, phi0, to_params, (lo, hi)
 
     def direct(phis: np.ndarray) -> dict[str, np.ndarray]:
@@ -656,13 +710,14 @@ def _value(config: Config, key: str) -> Any:
 
 
 def _with_values(config: Config, params: dict[str, float], latency: int) -> Config:
-    m, r = config.motor, config.robot
+    m, r, p = config.motor, config.robot, config.plant
     m = replace(m, alpha=params.get("motor.alpha", m.alpha), beta=params.get("motor.beta",
                                                                                m.beta))
     r = replace(r, mass=params.get("robot.mass", r.mass),
                 inertia=params.get("robot.inertia", r.inertia))
-    return replace(config, motor=m, robot=r, plant=replace(config.plant,
-                                                           camera_latency=latency))
+    return replace(config, motor=m, robot=r,
+                   plant=replace(p, camera_latency=latency,
+                                 friction_mu=params.get(MU, p.friction_mu)))
 
 
 

@@ -95,12 +95,18 @@ def rk4_steps(config: Config, A: np.ndarray | None = None,
 
 #: The physical constants a batch may vary member by member (see :class:`ModelPlant`).
 PARAM_KEYS = ("motor.alpha", "motor.beta", "robot.mass", "robot.inertia")
+#: ... and those only the traction plant has (a batch with traction runs member by member).
+TRACTION_PARAM_KEYS = ("plant.friction_mu",)
 
 
 def member_config(config: Config, params: dict[str, Any], i: int) -> Config:
-    """``config`` with member ``i`` of the batch ``params`` (keys of :data:`PARAM_KEYS`)."""
+    """``config`` with member ``i`` of the batch ``params`` (keys of :data:`PARAM_KEYS`
+    and :data:`TRACTION_PARAM_KEYS`)."""
     motor, robot = config.motor, config.robot
     values = {k: float(np.asarray(v).reshape(-1)[i]) for k, v in params.items()}
+    if "plant.friction_mu" in values:
+        config = replace(config, plant=replace(config.plant,
+                                               friction_mu=values["plant.friction_mu"]))
     if "motor.alpha" in values or "motor.beta" in values:
         motor = replace(motor, alpha=values.get("motor.alpha", motor.alpha),
                         beta=values.get("motor.beta", motor.beta))

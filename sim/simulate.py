@@ -21,7 +21,15 @@ from .config import Config
 from .controller import PDController
 from .errors import BudgetError, ConfigError
 from .metrics import AXES, AxisMetrics, batch_axis_metrics, pose_metrics
-from .plants import PARAM_KEYS, ModelPlant, TractionPlant, make_plant, member_config, rk4_steps
+from .plants import (
+    PARAM_KEYS,
+    TRACTION_PARAM_KEYS,
+    ModelPlant,
+    TractionPlant,
+    make_plant,
+    member_config,
+    rk4_steps,
+)
 from .traction import TractionTrace
 
 
@@ -203,13 +211,19 @@ class BatchResult:
         return self.pose.shape[0]
 
 
-def _batch_params(params: dict[str, Any] | None) -> dict[str, np.ndarray]:
-    """Per-member physical constants, checked: keys of :data:`PARAM_KEYS`, values > 0."""
+def _batch_params(params: dict[str, Any] | None, traction: bool = False
+                  ) -> dict[str, np.ndarray]:
+    """Per-member physical constants, checked: keys of :data:`PARAM_KEYS` (and of
+    :data:`TRACTION_PARAM_KEYS` when ``traction``), values > 0."""
+    keys = PARAM_KEYS + (TRACTION_PARAM_KEYS if traction else ())
     out = {}
     for key, v in (params or {}).items():
-        if key not in PARAM_KEYS:
+        if key in TRACTION_PARAM_KEYS and not traction:
+            raise ConfigError(f"batch parameter {key!r} needs plant.traction=on "
+                              "(the plant without traction has no friction)")
+        if key not in keys:
             raise ConfigError(f"unknown batch parameter {key!r}; use one of "
-                              f"{', '.join(PARAM_KEYS)}")
+                              f"{', '.join(keys)}")
         a = np.atleast_1d(np.asarray(v, dtype=float))
         if a.ndim != 1 or not np.all(np.isfinite(a)) or np.any(a <= 0):
             raise ConfigError(f"batch {key} must hold finite numbers > 0")
@@ -236,7 +250,7 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     for key in gains:
         if key not in BATCH_KEYS:
             raise ConfigError(f"unknown batch key {key!r}; use one of {', '.join(BATCH_KEYS)}")
-    phys = _batch_params(params)
+    phys = _batch_params(params, config.plant.traction and config.plant.model != "paper")
     sizes = {len(np.atleast_1d(v)) for v in gains.values()} | {len(v) for v in phys.values()}
     if targets is not None:
         targets = np.asarray(targets, dtype=float)
@@ -295,11 +309,13 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
 @dataclass(frozen=True)
 class ReplayResult:
     """B open-loop replays of one voltage sequence. t: (K+1,) [s]; pose: (B, K+1, 3)
-    true (x [m], y [m], θ [rad]) at each control sample; model: the model that ran."""
+    true (x [m], y [m], θ [rad]) at each control sample; model: the model that ran;
+    slip_time: (B, N) seconds each wheel slipped (the traction plant), else None."""
 
     t: np.ndarray
     pose: np.ndarray
     model: str
+    slip_time: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.pose.shape[0]
@@ -313,6 +329,10 @@ def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | 
     the last row is never applied, as in :func:`simulate`). The run starts at
     ``config.step.start`` at rest. ``params`` as in :func:`simulate_batch`: one run per
     member, all in one pass. No camera: the result is the true pose.
+
+    With ``plant.traction`` on (``exact``), each member runs on its own
+    :class:`~sim.plants.TractionPlant` (wheel loads, friction and slip), and ``params``
+    may hold ``plant.friction_mu`` too.
     """
     u = np.asarray(voltages, dtype=float)
     n_wheels = config.robot.n_wheels
@@ -320,21 +340,40 @@ def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | 
         raise ConfigError(f"replay voltages must have shape (K+1, {n_wheels})")
     if not np.all(np.isfinite(u)):
         raise ConfigError("replay voltages must be finite")
-    phys = _batch_params(params)
+    model = "paper" if config.plant.model == "paper" else "exact"
+    traction = config.plant.traction and model == "exact"
+    phys = _batch_params(params, traction)
     sizes = {len(v) for v in phys.values()}
     if len(sizes) > 1:
         raise ConfigError(f"batch arrays differ in length: {sorted(sizes)}")
     B = sizes.pop() if sizes else 1
     phys = {k: np.broadcast_to(v, (B,)) for k, v in phys.items()}
-    model = "paper" if config.plant.model == "paper" else "exact"
+    rows = u.tolist()
+    t = np.arange(len(rows)) * config.controller.period
+    if traction:
+        return _replay_traction(config, rows, phys, B, t)
     start = tuple(np.full(B, v) for v in config.step.start)
     plant = ModelPlant(config, backend, start=start, model=model, params=phys or None)
-    rows = u.tolist()
     poses = []
     for k, row in enumerate(rows):
         poses.append(plant.pose())
         if k < len(rows) - 1:
             plant.advance(row)
     pose = np.stack([np.stack(np.broadcast_arrays(*p), axis=-1) for p in poses], axis=1)
-    t = np.arange(len(rows)) * config.controller.period
     return ReplayResult(t=frozen(t), pose=frozen(pose), model=model)
+
+
+def _replay_traction(config: Config, rows: list[list[float]], phys: dict[str, np.ndarray],
+                     B: int, t: np.ndarray) -> ReplayResult:
+    """:func:`replay_batch` on the traction plant, one member at a time."""
+    pose = np.empty((B, len(rows), 3))
+    slip = np.zeros((B, config.robot.n_wheels))
+    for i in range(B):
+        plant = TractionPlant(member_config(config, phys, i) if phys else config)
+        for k, row in enumerate(rows):
+            pose[i, k] = plant.pose()
+            if k < len(rows) - 1:
+                plant.advance(row)
+        slip[i] = plant.slip_time
+    return ReplayResult(t=frozen(t), pose=frozen(pose), model="exact+traction",
+                        slip_time=frozen(slip))

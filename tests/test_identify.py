@@ -196,7 +196,101 @@ def test_a_log_of_a_robot_at_rest_identifies_nothing():
     assert any("hardly constrains" in w and "motor.alpha" in w for w in res.warnings)
 
 
-def test_a_preset_with_slip_is_warned_about():
+def test_a_preset_with_walls_is_warned_about():
     r = simulate(cfg("plant.model=exact", "step.duration=1", *NOISE))
-    res = identify(make_log(r.t, r.measured), cfg("plant.traction=on"), "motor.alpha")
-    assert any("plant.traction" in w for w in res.warnings)
+    res = identify(make_log(r.t, r.measured), cfg("plant.model=pymunk", "plant.walls=on"),
+                   "motor.alpha")
+    assert any("plant.walls" in w for w in res.warnings)
+
+
+# --- friction: a log whose start slips ---------------------------------------------------
+
+MU = 0.4  # [-] the floor the slipping logs are made on (the preset says 0.6)
+
+
+def slipping(model: str):
+    """A closed-loop 2 s step on a slippery floor: every wheel slips at the start."""
+    truth = hidden(model, "plant.traction=on", f"plant.friction_mu={MU}", "step.duration=2")
+    r = simulate(truth)
+    return r, make_log(r.t, r.measured, source=f"slip-{model}.csv")
+
+
+@pytest.fixture(scope="module", params=["exact", "pymunk"])
+def slip_log(request):
+    return request.param, *slipping(request.param)
+
+
+def test_the_slipping_logs_slip_at_the_start(slip_log):
+    _, r, _ = slip_log
+    assert r.traction is not None
+    slip_time = np.asarray(r.traction.slip_time)
+    assert np.all(slip_time > 0.1)  # each wheel slips for more than 0.1 s ...
+    assert np.all(slip_time < 1.5)  # ... and grips again before the log ends
+
+
+def test_friction_is_fitted_from_a_log_whose_start_slips(slip_log):
+    model, _, log = slip_log
+    known = cfg("plant.traction=on", f"motor.alpha={ALPHA}", f"motor.beta={BETA}",
+                f"plant.camera_latency={LATENCY}")
+    res = identify(log, known, "plant.friction_mu")
+    e = res.fitted["plant.friction_mu"]
+    assert res.initial["plant.friction_mu"] == 0.6
+    assert e.value == pytest.approx(MU, rel=0.03)
+    assert e.ci95[0] < e.value < e.ci95[1]
+    if model == "exact":  # the fit's own plant: the uncertainty is honest, not tiny
+        assert abs(e.value - MU) < 4 * e.std
+    assert res.identifiable and not res.warnings and res.model == "exact+traction"
+    assert res.config.plant.friction_mu == e.value
+    for axis in ("x", "y"):
+        assert res.rms[axis] < 0.0015 < 0.005 < res.rms_initial[axis]
+
+
+def test_friction_and_motor_are_fitted_together_from_a_slipping_pymunk_log():
+    _, log = slipping("pymunk")
+    res = identify(log, cfg("plant.traction=on"),
+                   "motor.alpha,motor.beta,plant.friction_mu,plant.camera_latency")
+    f = res.fitted
+    assert f["plant.friction_mu"].value == pytest.approx(MU, rel=0.03)
+    assert f["motor.alpha"].value == pytest.approx(ALPHA, rel=0.03)
+    assert f["motor.beta"].value == pytest.approx(BETA, rel=0.03)
+    assert f["plant.camera_latency"].value == LATENCY
+    # the same log fitted without slip in the model: the motor comes out wrong
+    blind = identify(log, cfg(), "motor.alpha,motor.beta,plant.camera_latency")
+    assert (abs(blind.fitted["motor.alpha"].value / ALPHA - 1) > 0.03
+            or abs(blind.fitted["motor.beta"].value / BETA - 1) > 0.03)
+    assert blind.rms["x"] > 2 * res.rms["x"]
+    assert any("far above a camera's noise" in w and "plant.traction=on" in w
+               for w in blind.warnings)
+
+
+def test_a_log_that_never_slips_bounds_friction_from_below_only():
+    truth = hidden("exact", "plant.traction=on", "step.target=0.05,0.02,0.1",
+                   "step.duration=1.5")
+    r = simulate(truth)
+    assert not np.any(np.asarray(r.traction.slip_time) > 0)
+    res = identify(make_log(r.t, r.measured), cfg("plant.traction=on"), "plant.friction_mu")
+    assert res.fitted["plant.friction_mu"].value is None
+    assert not res.identifiable
+    assert any("no wheel slips" in w for w in res.warnings)
+
+
+def test_fitting_friction_needs_traction_on():
+    r = simulate(cfg("plant.model=exact", "step.duration=1"))
+    with pytest.raises(ConfigError, match="plant.friction_mu needs plant.traction=on"):
+        identify(make_log(r.t, r.measured), cfg(), "plant.friction_mu")
+
+
+def test_replay_on_the_traction_plant_reproduces_a_slipping_run():
+    """Replaying a slipping closed-loop run's voltages (one member per friction
+    coefficient) gives each run back, slip times included."""
+    c = cfg("plant.model=exact", "plant.traction=on", "step.duration=1.5")
+    mus = np.array([0.3, 0.5])
+    runs = [simulate(member_config(c, {"plant.friction_mu": mus}, i)) for i in range(2)]
+    for i, run in enumerate(runs):
+        replay = replay_batch(c, run.u, {"plant.friction_mu": mus})
+        assert replay.model == "exact+traction"
+        np.testing.assert_allclose(replay.pose[i], run.pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(replay.slip_time[i], run.traction.slip_time, atol=1e-12)
+        assert np.max(np.abs(replay.pose[1 - i] - run.pose)) > 1e-3  # the other floor
+    with pytest.raises(ConfigError, match="needs plant.traction=on"):
+        replay_batch(cfg("plant.model=exact"), runs[0].u, {"plant.friction_mu": mus})

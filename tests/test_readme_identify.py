@@ -29,3 +29,22 @@ def test_the_worked_example_shows_the_commands_own_output(capsys, monkeypatch):
     assert main(argv[1:] + ["--fit", "motor.alpha,robot.mass,robot.inertia,"
                             "plant.camera_latency"]) == 0
     assert capsys.readouterr().out.rstrip("\n") == blocks[1]
+
+
+def test_the_slipping_example_shows_the_commands_own_output(capsys, monkeypatch):
+    """The third block: the slipping log fitted on the traction plant; and the text's
+    figure for the same log fitted without traction."""
+    section = _section()
+    commands = re.findall(r"```sh\n(.*?)\n```", section, re.S)
+    blocks = re.findall(r"```text\n(.*?)\n```", section, re.S)
+    argv = shlex.split(commands[1].strip())
+    assert argv[:2] == ["omnituner", "identify"] and "plant.traction=on" in argv
+    monkeypatch.chdir(ROOT)
+    assert main(argv[1:]) == 0
+    assert capsys.readouterr().out.rstrip("\n") == blocks[2]
+    assert main(["identify", argv[2]]) == 0
+    blind = capsys.readouterr().out
+    x_mm = float(re.search(r"rms, voltages replayed: +x [\d.]+ -> ([\d.]+) mm", blind).group(1))
+    assert f"without traction, the same log leaves {round(x_mm)} mm of rms error on x" in \
+        " ".join(section.split())
+    assert "warning: the residuals" in blind and "plant.traction=on" in blind

@@ -24,11 +24,13 @@ def _decimals(std: float) -> int:
     return max(0, 1 - math.floor(math.log10(std)))
 
 
-def _measured(e) -> tuple[str, str, str]:
-    """(value, ± std, [lo, hi]) rounded to what the std allows."""
+def _measured(e, whole: bool = False) -> tuple[str, str, str]:
+    """(value, ± std, [lo, hi]) rounded to what the std allows (``whole``: a count of
+    frames, whose value and interval are whole numbers whatever the std)."""
     d = _decimals(e.std)
     lo, hi = e.ci95
-    return f"{e.value:.{d}f}", f"± {e.std:.{d}f}", f"[{lo:.{d}f}, {hi:.{d}f}]"
+    v = 0 if whole else d
+    return f"{e.value:.{v}f}", f"± {e.std:.{d}f}", f"[{lo:.{v}f}, {hi:.{v}f}]"
 
 
 def fit_note(log_source: str, result, keys: tuple[str, ...]) -> str:
@@ -90,7 +92,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         if e.value is None:
             rows.append((label, _num(result.initial[k]), "not determined", "", ""))
         else:
-            rows.append((label, _num(result.initial[k]), *_measured(e)))
+            rows.append((label, _num(result.initial[k]),
+                         *_measured(e, whole=k == "plant.camera_latency")))
     for n, e in result.combinations.items():
         rows.append((f"{n} [{UNITS[n]}]", "", *_measured(e)))
     width = max(len(r[0]) for r in rows)
@@ -127,7 +130,8 @@ def register(sub) -> None:
     common.add_config_args(p)
     p.add_argument("--fit", default="motor.alpha,motor.beta,plant.camera_latency",
                    help="comma-separated keys among motor.alpha, motor.beta, robot.mass, "
-                   "robot.inertia, plant.camera_latency (default: %(default)s)")
+                   "robot.inertia, plant.friction_mu (with --set plant.traction=on; the "
+                   "log's start must slip), plant.camera_latency (default: %(default)s)")
     p.add_argument("--save-preset", default=None, metavar="NAME",
                    help="save a preset with the fitted values and a note on the fit")
     p.add_argument("--json", action="store_true", help="print JSON")

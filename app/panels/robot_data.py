@@ -38,7 +38,10 @@ NO_VOLTAGES = "(none: closed loop)"
 #: What the upload's file chooser offers (the page's input ``accept`` attribute).
 ACCEPT = ".csv,.zip,text/csv,application/zip"
 LABELS = {"motor.alpha": "α", "motor.beta": "β", "robot.mass": "mass m",
-          "robot.inertia": "inertia J", "plant.camera_latency": "camera latency"}
+          "robot.inertia": "inertia J", "plant.camera_latency": "camera latency",
+          "plant.friction_mu": "friction μ"}
+HINTS = {"plant.friction_mu": "plant.friction_mu: needs Traction on (Plant folder) and a "
+                              "log whose start slips"}
 _AXIS = {"x": (1000.0, "mm"), "y": (1000.0, "mm"), "theta": (1.0, "rad")}
 
 
@@ -74,7 +77,7 @@ class RobotDataPanel:
                                                   visible=False)
             self.log_note = gui.add_html("")
             self.fit_keys = {k: gui.add_checkbox(f"Fit {LABELS[k]}", k in DEFAULT_FIT,
-                                                 hint=k) for k in FIT_KEYS}
+                                                 hint=HINTS.get(k, k)) for k in FIT_KEYS}
             self.fit = gui.add_button("Fit", icon=viser.Icon.PLAYER_PLAY, disabled=True,
                                       hint="nonlinear least squares of the simulated camera "
                                       "against the log, in a separate process")

@@ -93,3 +93,32 @@ def test_a_zipped_bag_offers_its_topics(page, tmp_path):
     row(page, "Voltage topic").locator("input").first.click()
     page.get_by_role("option", name="/robot/wheel_voltages", exact=True).click()
     page.locator("#ot-log-ok", has_text="replayed open loop").wait_for(timeout=15_000)
+
+
+SLIP = EXAMPLE.with_name("example-log-slip.csv")
+
+
+def test_friction_is_fitted_from_a_slipping_log_with_traction_on(page):
+    open_robot_data(page)
+    page.locator(LOG_INPUT).first.set_input_files(str(SLIP))
+    page.locator("#ot-log-ok").wait_for(timeout=15_000)
+    page.get_by_text("Fit friction μ", exact=True).click()
+    # the plant without traction never slips: the fit says what to switch on
+    page.get_by_role("button", name="Fit", exact=True).click()
+    err = page.locator("#ot-fit-error")
+    err.wait_for(timeout=60_000)
+    assert "plant.friction_mu needs plant.traction=on" in err.inner_text()
+    page.get_by_text("Plant", exact=True).first.click()
+    page.get_by_text("Traction (loads, friction, slip)", exact=True).click()
+    page.locator("#ot-slip").first.wait_for(timeout=15_000)  # the slip line: traction is on
+    page.get_by_role("button", name="Fit", exact=True).click()
+    page.locator("#ot-fit-result").wait_for(timeout=180_000)
+    mu = float(page.locator('[data-fit="plant.friction_mu"]').get_attribute("data-value"))
+    assert mu == pytest.approx(0.4, rel=0.03)
+    page.get_by_role("button", name="Accept", exact=True).click()
+    label = page.locator("label", has_text="Friction μ ✓ identified").first
+    label.wait_for(timeout=15_000)
+    box = row(page, "Friction μ").locator("input:not([type=hidden])").first
+    page.wait_for_function(f"(el) => Math.abs(parseFloat(el.value) - {mu}) < 1e-3",
+                           arg=box.element_handle(), timeout=15_000)
+    shot(page, "robot-data-friction")
