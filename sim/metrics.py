@@ -30,6 +30,9 @@ DIVERGED = 100.0
 NO_STEP = 1e-9
 RISE = (0.1, 0.9)
 SETTLE = 0.02
+#: Smallest residual wiggle called an oscillation, per axis: 2 mm on x and y, 2 mrad
+#: (0.11°) on θ. The same number, but two quantities.
+WIGGLE_FLOOR = {"x": 2e-3, "y": 2e-3, "theta": 2e-3}  # [m], [m], [rad]
 #: An error still oscillating in the last quarter of the run with at least this much of
 #: the previous quarter's amplitude is not decaying: unstable or a limit cycle.
 DECAY_RATIO = 0.7
@@ -56,10 +59,10 @@ def _none(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def oscillation_tol(step, noise: float = 0.0):
-    """Amplitude below which a residual wiggle is not called instability [m or rad]
-    (a float, or an array for an array of steps)."""
-    return np.maximum(np.maximum(SETTLE * np.abs(step), 2e-3), 4.0 * noise)
+def oscillation_tol(step, noise: float = 0.0, axis: str = "x"):
+    """Amplitude below which a residual wiggle of ``axis`` is not called instability
+    [m or rad, as the axis] (a float, or an array for an array of steps)."""
+    return np.maximum(np.maximum(SETTLE * np.abs(step), WIGGLE_FLOOR[axis]), 4.0 * noise)
 
 
 def _diverging(e: np.ndarray, tol: float) -> bool:
@@ -94,7 +97,7 @@ def axis_metrics(t: np.ndarray, y: np.ndarray, y0: float, r: float, axis: str = 
     if not np.all(np.isfinite(y)) or np.max(np.abs(y - r)) > DIVERGED:
         return AxisMetrics(None, None, None, None, None, None, "unstable")
     sse = float(r - y[-1])
-    unstable = _diverging(y - r, oscillation_tol(step, noise))
+    unstable = _diverging(y - r, oscillation_tol(step, noise, axis))
     if abs(step) < NO_STEP:
         dev = y - y0
         i = int(np.argmax(np.abs(dev)))
@@ -170,7 +173,7 @@ def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
         overshoot = np.maximum(0.0, np.max(yn, axis=1) - 1.0) * 100.0
         # oscillation test of the last quarter, as in _diverging
         q = n // 4
-        tol = oscillation_tol(step, noise)
+        tol = oscillation_tol(step, noise, axis)
         if n >= 8:
             amp_last = np.max(np.abs(err[:, -q:]), axis=1)
             amp_before = np.max(np.abs(err[:, -2 * q:-q]), axis=1)

@@ -42,6 +42,12 @@ KP_START = {"position": 2.0, "heading": 0.2}
 KD_MAX = {loop: gain_limits(loop)[1].hi for loop in LOOPS}
 RUNGS = 48
 MAX_ROUNDS = 6
+#: Violation of a trial that never settles, when a settling time is asked for [-].
+UNSETTLED = 10.0
+#: Raising Kp stops paying once the overshoot passes this many times the ceiling ...
+RUNAWAY_FACTOR = 4.0
+#: ... or this overshoot, whichever is larger [%].
+RUNAWAY_OVERSHOOT_PCT = 60.0
 
 
 @dataclass(frozen=True)
@@ -71,7 +77,7 @@ class Specs:
         v += max(0.0, (m["overshoot_pct"] - self.overshoot_pct) / max(self.overshoot_pct, 1.0))
         if self.settling_time is not None:
             s = m["settling_time"]
-            v += 10.0 if s is None else max(0.0, s / self.settling_time - 1.0)
+            v += UNSETTLED if s is None else max(0.0, s / self.settling_time - 1.0)
         return v
 
 
@@ -247,7 +253,7 @@ def _on_steps(values: np.ndarray, step: float, lo: float, hi: float) -> np.ndarr
 
 def _runaway(specs: Specs) -> float:
     """An overshoot past which raising Kp further is pointless [%]."""
-    return max(4.0 * specs.overshoot_pct, 60.0)
+    return max(RUNAWAY_FACTOR * specs.overshoot_pct, RUNAWAY_OVERSHOOT_PCT)
 
 
 def ladder_range(loop: str) -> tuple[float, float, float]:
