@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ._backend import wrap_angle
+from ._backend import VECTOR, wrap, wrap_angle
 
 AXES = ("x", "y", "theta")
 #: A state farther than this from the target [m or rad] counts as diverged.
@@ -148,7 +148,7 @@ def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
     y0 = np.broadcast_to(np.asarray(y0, dtype=float), (n_batch,))
     r = np.broadcast_to(np.asarray(r, dtype=float), (n_batch,))
     if axis == "theta":
-        r = y0 + np.arctan2(np.sin(r - y0), np.cos(r - y0))
+        r = y0 + wrap(VECTOR, r - y0)  # as effective_target, per member
     step = r - y0
     nan = np.full(n_batch, np.nan)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
