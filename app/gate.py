@@ -100,12 +100,14 @@ def check_host(host: str, port: int) -> list[tuple]:
     return infos
 
 
-def bind(host: str, port: int) -> socket.socket:
-    """A listening socket on ``host:port`` (the next free port if it is busy)."""
+def bind(host: str, port: int, exact: bool = False) -> socket.socket:
+    """A listening socket on ``host:port``: the next free port if it is busy, unless
+    ``exact`` (a port the user named), where a busy port is an OmnitunerError."""
     infos = check_host(host, port)
     family, _, _, _, addr = infos[0]
     last: OSError | None = None
-    for attempt in range(port, min(port + PORT_TRIES, 65536)):
+    tries = 1 if exact else PORT_TRIES
+    for attempt in range(port, min(port + tries, 65536)):
         sock = socket.socket(family, socket.SOCK_STREAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -118,6 +120,9 @@ def bind(host: str, port: int) -> socket.socket:
             last = exc
             if exc.errno != 98:  # EADDRINUSE: try the next port; anything else is final
                 break
+    if exact and last is not None and last.errno == 98:
+        raise OmnitunerError(f"--port {port} is busy on {host}: choose another port, or "
+                             "leave out --port to take the next free one")
     reason = last.strerror if last is not None and last.strerror else str(last)
     raise OmnitunerError(f"cannot listen on {host}:{port}: {reason}")
 

@@ -193,14 +193,17 @@ class Running:
 
 
 def start(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | Path | None = None,
-          token: str | None = None, allow_origins: tuple[str, ...] = ()) -> Running:
-    """Start viser on a loopback ephemeral port and the gate on ``host:port``."""
+          token: str | None = None, allow_origins: tuple[str, ...] = (),
+          exact_port: bool = False) -> Running:
+    """Start viser on a loopback ephemeral port and the gate on ``host:port`` (or the
+    next free port after a busy one, unless ``exact_port``)."""
     if not 0 < port < 65536:
         raise OmnitunerError(f"--port must be between 1 and 65535 (got {port})")
     from .gate import Gate, bind
 
     token = resolve_token(host, token)
-    sock = bind(host, port)  # fails at once, with a message, on a bad or foreign address
+    # fails at once, with a message, on a bad or foreign address (or a busy exact port)
+    sock = bind(host, port, exact_port)
     try:
         import viser
 
@@ -228,8 +231,12 @@ def start(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | Path | N
 
 def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = None,
           ready: threading.Event | None = None, stop: threading.Event | None = None,
-          token: str | None = None, allow_origins: tuple[str, ...] = ()) -> int:
-    """Run the dashboard until SIGINT or SIGTERM (or ``stop`` is set)."""
+          token: str | None = None, allow_origins: tuple[str, ...] = (),
+          exact_port: bool = False) -> int:
+    """Run the dashboard until SIGINT or SIGTERM (or ``stop`` is set).
+
+    ``exact_port``: the user named ``port``, so a busy one is an error rather than a
+    reason to take the next free one."""
     from .gate import is_loopback_host
 
     stop = stop or threading.Event()
@@ -243,7 +250,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = N
 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, on_signal)
-    running = start(host, port, presets_dir, token, allow_origins)
+    running = start(host, port, presets_dir, token, allow_origins, exact_port)
     if running.gate.port != port:
         print(f"omnituner: port {port} is busy, using {running.gate.port}", file=sys.stderr)
     print(f"omnituner dashboard: {running.url}", flush=True)

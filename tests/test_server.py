@@ -84,3 +84,36 @@ def test_serve_refuses_a_bad_port():
     out = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--port", "70000"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "--port" in out.stderr and "Traceback" not in out.stderr
+
+
+def _occupied():
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(1)
+    return s
+
+
+def test_serve_refuses_a_busy_port_given_with_port():
+    with _occupied() as s:
+        port = s.getsockname()[1]
+        out = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
+                             capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert out.stderr.strip().splitlines() == [
+        f"omnituner: error: --port {port} is busy on 127.0.0.1: choose another port, or "
+        "leave out --port to take the next free one"]
+    assert "omnituner dashboard" not in out.stdout
+
+
+def test_bind_takes_the_next_port_only_when_not_exact():
+    from app.gate import bind
+    from sim.errors import OmnitunerError
+
+    with _occupied() as s:
+        port = s.getsockname()[1]
+        with pytest.raises(OmnitunerError, match=f"--port {port} is busy"):
+            bind("127.0.0.1", port, exact=True)
+        with bind("127.0.0.1", port) as moved:
+            assert moved.getsockname()[1] > port

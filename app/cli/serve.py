@@ -25,8 +25,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
                 from None
     presets = args.presets or os.environ.get("OMNITUNER_PRESETS") or None
     token = args.token if args.token is not None else os.environ.get("OMNITUNER_TOKEN")
+    # a port named with --port is that port or an error; the default (8080 or
+    # $OMNITUNER_PORT) moves on to the next free port when it is busy
     return serve(host=host, port=port, presets_dir=presets, token=token,
-                 allow_origins=tuple(args.allow_origin))
+                 allow_origins=tuple(args.allow_origin), exact_port=args.port is not None)
 
 
 def register(sub) -> None:
@@ -35,7 +37,8 @@ def register(sub) -> None:
                    help="address to bind (default $OMNITUNER_HOST or 127.0.0.1; 0.0.0.0 to "
                    "serve a network, which requires a token)")
     p.add_argument("--port", type=common.integer, default=None,
-                   help="port (default $OMNITUNER_PORT or 8080)")
+                   help="port; if it is busy, an error (default $OMNITUNER_PORT or 8080, "
+                   "or the next free port after it)")
     p.add_argument("--presets", default=None, metavar="DIR",
                    help="folder of saved presets (default $OMNITUNER_PRESETS or "
                    "~/.local/share/omnituner/presets)")
