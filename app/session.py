@@ -66,6 +66,8 @@ from .views.tables import (
 from .worker import LatestWins
 
 PLOT_ASPECT = 2.6
+#: Width of the docked panels [px] (the tabs on the right, the settings on the left).
+LEFT_PANEL_WIDTH, RIGHT_PANEL_WIDTH = 400, 620
 #: Room around each chart [px] (top, right, bottom, left): the top y tick label is
 #: centred on the plot's top edge and would be cut off without it.
 PLOT_PADDING = (14, 10, 0, 4)
@@ -264,9 +266,11 @@ class TuningSession:
             self.frequency = FrequencyPanel(gui, self.build_config, self.page,
                                             self.offload, name=f"frequency-{cid}")
         gui.main_panel.dock_left()
-        gui.main_panel.set_width(400)
+        gui.main_panel.set_width(LEFT_PANEL_WIDTH)
         self.panel.dock_right()
-        self.panel.set_width(690)
+        # 1400 px wide windows leave the 3D view 380 px: room for viser's notifications
+        # (20em at the top left of the view), which at 690 covered this panel's edge
+        self.panel.set_width(RIGHT_PANEL_WIDTH)
 
     @contextlib.contextmanager
     def page(self) -> Iterator[None]:

@@ -64,12 +64,36 @@ COMMIT_JS = """
 """.replace("__REST_MS__", str(TYPING_REST_MS))
 
 
+#: The page's own style, added once to its <head>: viser draws an HTML element flush
+#: with its panel's edges (its markdown has an inset), so in a docked panel the first
+#: letters of the status, the metrics table and the summaries touched the edge, and
+#: anything over that edge (a notification, the scrollbar) hid them. The right-hand
+#: panel's content gets an inset on both sides instead.
+PAGE_CSS = (
+    "[data-dock-edge=right] .mantine-ScrollArea-content"
+    "{padding-inline:var(--mantine-spacing-xs);box-sizing:border-box}"
+)
+
+STYLE_JS = """
+(() => {
+  if (document.getElementById("ot-page-style")) return;
+  const style = document.createElement("style");
+  style.id = "ot-page-style";
+  style.textContent = __CSS__;
+  document.head.appendChild(style);
+})();
+"""
+
+
 def install_commit_script(client) -> None:
-    """Send :data:`COMMIT_JS` to one page (viser has no public call for this; its own
-    Plotly support uses the same message)."""
+    """Send :data:`COMMIT_JS` and :data:`PAGE_CSS` to one page (viser has no public
+    call for this; its own Plotly support uses the same message)."""
+    import json
+
     from viser import _messages
 
-    client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=COMMIT_JS))
+    for source in (COMMIT_JS, STYLE_JS.replace("__CSS__", json.dumps(PAGE_CSS))):
+        client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=source))
 
 
 def hook(handles: list[Any], on_change: Callable[[], None]) -> None:

@@ -1,0 +1,43 @@
+"""Layout and what the page shows where, at the window sizes people use."""
+
+from __future__ import annotations
+
+import pytest
+
+from .conftest import shot, wait_ready
+
+pytestmark = pytest.mark.browser
+
+#: Where each text block of the Response tab starts and what lies over its first
+#: letters (viser's notifications sit at the top left of the 3D view).
+_EDGES = """
+() => {
+  const panel = document.querySelector('[data-dock-edge="right"]').getBoundingClientRect();
+  const notes = document.querySelector('.mantine-Notifications-root[data-position="top-left"]')
+      .getBoundingClientRect();
+  const blocks = {};
+  for (const sel of ['#ot-limit', '#ot-metrics th']) {
+    const r = document.querySelector(sel).getBoundingClientRect();
+    blocks[sel] = r.left - panel.left;
+  }
+  return {panelLeft: panel.left, notesRight: notes.right, blocks};
+}
+"""
+
+
+def test_nothing_covers_the_right_panel_at_1400_px(browser, server):
+    context = browser.new_context(viewport={"width": 1400, "height": 900})
+    try:
+        pg = context.new_page()
+        pg.goto(server.url)
+        wait_ready(pg)
+        pg.locator("#ot-limit").wait_for()
+        edges = pg.evaluate(_EDGES)
+        shot(pg, "layout-1400")
+    finally:
+        context.close()
+    # a notification (viser's "Software WebGL rendering detected", say) ends left of
+    # the panel, and the panel's text is inset from its edge
+    assert edges["notesRight"] <= edges["panelLeft"], edges
+    for sel, inset in edges["blocks"].items():
+        assert inset >= 6, (sel, edges)
