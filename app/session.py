@@ -160,18 +160,18 @@ class TuningSession:
         self.robot_log: RobotLog | None = None
         self._identified: dict[str, tuple] = {}  # key -> (handle, label, value)
         self.robot_data = RobotDataPanel(gui, self.build_config, self._show_log,
-                                         self._accept_identified,
+                                         self._accept_identified, self.page,
                                          name=f"fit-{client.client_id}",
                                          offload=self.offload if isinstance(
                                              self.offload, Offloader) else None)
         for key, handle in self._identifiable_handles().items():
             handle.on_update(lambda _e, key=key: self._unmark_if_changed(key))
-        self.path = PathPanel(gui, self.changed)
+        self.path = PathPanel(gui, self.changed, self.page)
         self.step = StepPanel(gui, self.changed, self.inputs)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
         self.envelope = None  # sim.robust.RobustResult over the Uncertainty box, or None
         self.uncertainty = UncertaintyPanel(gui, lambda: self.envelopes.schedule(),
-                                            self._config_now)
+                                            self._config_now, self.page)
         self.envelopes = EnvelopeRunner(self.build_config, self.uncertainty.value,
                                         self._deliver_envelope, self._envelope_failed,
                                         self.offload, name=f"envelope-{client.client_id}")
@@ -197,7 +197,8 @@ class TuningSession:
         cid = self.client.client_id
         with self.panel.add_tab("Response", viser.Icon.CHART_LINE):
             self.status = gui.add_html(status_line(first))
-            self.limit = LimitPanel(gui, self._limit_arrived, self.offload, name=f"limit-{cid}")
+            self.limit = LimitPanel(gui, self._limit_arrived, self.page, self.offload,
+                                    name=f"limit-{cid}")
             self.metrics = gui.add_html(metrics_table(first))
             with gui.add_folder("Compare") as compare_folder:
                 self.compare = gui.add_button_group("Reference", ("Pin current", "Clear"))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import html
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import replace
 
 from sim.config import Config
@@ -38,11 +39,15 @@ def limit_config(config: Config) -> Config:
 
 
 class LimitPanel:
-    """The sentence ``#ot-limit`` and the time-optimal ghost handed to ``on_result``."""
+    """The sentence ``#ot-limit`` and the time-optimal ghost handed to ``on_result``.
 
-    def __init__(self, gui, on_result: Callable[[LimitResult | None], None], offload=None,
+    ``page()``: the session's one path to the page (its lock and one atomic update)."""
+
+    def __init__(self, gui, on_result: Callable[[LimitResult | None], None],
+                 page: Callable[[], AbstractContextManager], offload=None,
                  name: str = "limit") -> None:
         self._on_result = on_result
+        self._page = page
         self._offload = offload
         self.closed = False
         self._rest = AfterRest(lambda config: self.worker.submit(config))
@@ -67,16 +72,17 @@ class LimitPanel:
     def update(self, config: Config, settle_time: float | None) -> None:
         """A new response is on screen: refresh the sentence, and the minimum time if
         the problem changed."""
-        self._settle = settle_time
-        key = limit_key(config)
-        if key != self._key:
-            self._key = key
-            if self.result is not None:  # stale: the ghost would mislead
-                self.result = None
-                self._message = "computing the time-optimal move…"
-                self._on_result(None)
-            self._rest.schedule(LIMIT_DELAY, limit_config(config))
-        self.line.content = self._html()
+        with self._page():
+            self._settle = settle_time
+            key = limit_key(config)
+            if key != self._key:
+                self._key = key
+                if self.result is not None:  # stale: the ghost would mislead
+                    self.result = None
+                    self._message = "computing the time-optimal move…"
+                    self._on_result(None)
+                self._rest.schedule(LIMIT_DELAY, limit_config(config))
+            self.line.content = self._html()
 
     def _compute(self, config: Config) -> tuple[tuple, LimitResult]:
         if self._offload is not None:
@@ -85,20 +91,22 @@ class LimitPanel:
 
     def _show(self, config: Config, out: tuple[tuple, LimitResult]) -> None:
         key, result = out
-        if self.closed or key != self._key:  # the settings moved on meanwhile
-            return
-        self.result = result
-        self.line.content = self._html()
-        self._on_result(result)
+        with self._page():
+            if self.closed or key != self._key:  # the settings moved on meanwhile
+                return
+            self.result = result
+            self.line.content = self._html()
+            self._on_result(result)
 
     def _failed(self, config: Config, exc: BaseException) -> None:
-        if self.closed or limit_key(config) != self._key:
-            return
-        self.result = None
-        self._message = (str(exc) if isinstance(exc, OmnitunerError)
-                         else f"the minimum time failed: {exc.__class__.__name__}: {exc}")
-        self.line.content = self._html()
-        self._on_result(None)
+        with self._page():
+            if self.closed or limit_key(config) != self._key:
+                return
+            self.result = None
+            self._message = (str(exc) if isinstance(exc, OmnitunerError)
+                             else f"the minimum time failed: {exc.__class__.__name__}: {exc}")
+            self.line.content = self._html()
+            self._on_result(None)
 
     def close(self) -> None:
         self.closed = True

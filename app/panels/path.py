@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import html
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 import viser
@@ -42,11 +43,17 @@ class PathSpec:
 
 
 class PathPanel:
-    def __init__(self, gui, on_change: Callable[[], None]) -> None:
+    """The Mode dropdown and the Path folder, which is shown in Path mode only.
+
+    ``page()``: the session's one path to the page (its lock and one atomic update)."""
+
+    def __init__(self, gui, on_change: Callable[[], None],
+                 page: Callable[[], AbstractContextManager]) -> None:
+        self._page = page
         self.mode = gui.add_dropdown("Mode: step or path", MODES, initial_value="Step",
                                      hint="Step: the step response; Path: follow a path "
                                      "with the same controller")
-        with gui.add_folder("Path") as folder:
+        with gui.add_folder("Path", visible=False) as folder:
             self.kind = gui.add_dropdown("Path shape", (*BUILTIN_PATHS, CSV_KIND),
                                          initial_value="circle")
             self.size = gui.add_slider("Path size [m]", min=0.2, max=3.0, step=0.05,
@@ -62,8 +69,18 @@ class PathPanel:
         self.folder = folder
         self._csv: Path | None = None
         self._on_change = on_change
-        hook([self.mode, self.kind, self.size, self.period], on_change)
+        hook([self.kind, self.size, self.period], on_change)
+        self.mode.on_update(lambda _e: self._mode_changed())
         self.upload.on_upload(lambda _e: self._uploaded())
+
+    def _mode_changed(self) -> None:
+        with self._page():
+            self.folder.visible = self.path_mode
+        self._on_change()
+
+    def _say(self, content: str) -> None:
+        with self._page():
+            self.message.content = content
 
     def _uploaded(self) -> None:
         f = self.upload.value
@@ -76,15 +93,16 @@ class PathPanel:
                 raise PathError(f"{f.name} is not UTF-8 text") from None
             path = parse_path_csv(text, f.name)
         except OmnitunerError as exc:
-            self.message.content = (f'<div id="ot-path-message" style="color:#a4161a;'
-                                    f'font-size:0.85em">{html.escape(str(exc))}</div>')
+            self._say(f'<div id="ot-path-message" style="color:#a4161a;'
+                      f'font-size:0.85em">{html.escape(str(exc))}</div>')
             return
         self._csv = path
-        self.message.content = (
+        self._say(
             f'<div id="ot-path-message" style="font-size:0.85em">Loaded {html.escape(f.name)}: '
             f"{len(path.t)} waypoints, t = {path.t[0]:g} to {path.t[-1]:g} s.</div>")
         if self.kind.value != CSV_KIND:
-            self.kind.value = CSV_KIND  # its on_update asks for a run
+            with self._page():
+                self.kind.value = CSV_KIND  # its on_update asks for a run
         else:
             self._on_change()
 

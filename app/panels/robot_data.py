@@ -19,6 +19,7 @@ import shutil
 import tempfile
 import threading
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from pathlib import Path
 
 import viser
@@ -47,14 +48,17 @@ class RobotDataPanel:
 
     ``build_config()`` gives the settings to fit against; ``show_log(log or None)``
     draws (or removes) the logged trace; ``accept(values, result, source)`` applies
-    the determined values.
+    the determined values; every change of the page goes through ``page()``, the
+    session's one path to it (its lock and one atomic update).
     """
 
     def __init__(self, gui, build_config: Callable[[], Config],
                  show_log: Callable[[RobotLog | None], None],
                  accept: Callable[[dict[str, float], IdentifyResult, str], None],
+                 page: Callable[[], AbstractContextManager],
                  name: str = "fit", offload: Offloader | None = None) -> None:
         self._config, self._show_log, self._accept = build_config, show_log, accept
+        self._page = page
         self._offload = offload  # None: fit in the worker's thread (unit tests)
         self._lock = threading.Lock()
         self._dir = Path(tempfile.mkdtemp(prefix="omnituner-log-"))
@@ -98,8 +102,9 @@ class RobotDataPanel:
     def _say(self, text: str, error: bool = False) -> None:
         style = "color:#a4161a" if error else "color:#1e6b34"
         kind = "ot-log-error" if error else "ot-log-ok"
-        self.log_note.content = (f'<div id="{kind}" style="{style};font-size:0.85em">'
-                                 f"{html.escape(text)}</div>")
+        with self._page():
+            self.log_note.content = (f'<div id="{kind}" style="{style};font-size:0.85em">'
+                                     f"{html.escape(text)}</div>")
 
     # -- loading -------------------------------------------------------------------------
     def _uploaded(self) -> None:
@@ -129,14 +134,16 @@ class RobotDataPanel:
                 self._fail_load(f"{name}: no pose topic (PoseStamped, Pose2D or Odometry) in "
                                 f"the bag; topics: {listing}")
                 return
-            with self._quiet():
-                self.topic.options = poses
-                self.topic.value = poses[0]
-                self.voltage_topic.options = (NO_VOLTAGES, *volts)
-                self.voltage_topic.value = NO_VOLTAGES
-            self.topic.visible = self.voltage_topic.visible = True
+            with self._page():
+                with self._quiet():
+                    self.topic.options = poses
+                    self.topic.value = poses[0]
+                    self.voltage_topic.options = (NO_VOLTAGES, *volts)
+                    self.voltage_topic.value = NO_VOLTAGES
+                self.topic.visible = self.voltage_topic.visible = True
         else:
-            self.topic.visible = self.voltage_topic.visible = False
+            with self._page():
+                self.topic.visible = self.voltage_topic.visible = False
         self._read()
 
     @contextlib.contextmanager
@@ -155,7 +162,8 @@ class RobotDataPanel:
             if self._reading or self._path is None:
                 return
         self._cancel_fit()  # a fit of the previous log must not land on this one
-        self.progress.visible = False
+        with self._page():
+            self.progress.visible = False
         path = self._path
         bag = path.suffix == ".zip"
         topic = str(self.topic.value) if bag else None
@@ -173,27 +181,31 @@ class RobotDataPanel:
         kind = "voltages logged: replayed open loop" if log.open_loop else \
             "no voltages: recomputed from the controller's gains"
         extra = f"; {log.note}" if log.note else ""
-        self._say(f"{self._source}: {log.samples} samples, {log.t[-1]:.2f} s; {kind}{extra}.")
-        self.report.content = ""
-        self.fit.disabled = False
-        self.accept_button.disabled = True
-        self.clear.disabled = False
+        with self._page():
+            self._say(f"{self._source}: {log.samples} samples, {log.t[-1]:.2f} s; {kind}"
+                      f"{extra}.")
+            self.report.content = ""
+            self.fit.disabled = False
+            self.accept_button.disabled = True
+            self.clear.disabled = False
         self._show_log(log)
 
     def _fail_load(self, message: str) -> None:
         self.log, self.result = None, None
-        self.fit.disabled = True
-        self.accept_button.disabled = True
-        self._say(message, error=True)
+        with self._page():
+            self.fit.disabled = True
+            self.accept_button.disabled = True
+            self._say(message, error=True)
         self._show_log(None)
 
     def _remove(self) -> None:
         self._cancel_fit()
         self.log, self.result, self._path = None, None, None
-        self.topic.visible = self.voltage_topic.visible = False
-        self.progress.visible = False
-        self.fit.disabled = self.accept_button.disabled = self.clear.disabled = True
-        self.log_note.content = self.report.content = ""
+        with self._page():
+            self.topic.visible = self.voltage_topic.visible = False
+            self.progress.visible = False
+            self.fit.disabled = self.accept_button.disabled = self.clear.disabled = True
+            self.log_note.content = self.report.content = ""
         self._show_log(None)
 
     # -- fitting -------------------------------------------------------------------------
@@ -206,18 +218,22 @@ class RobotDataPanel:
             return
         keys = self.keys()
         if not keys:
-            self.report.content = _error_html("tick at least one value to fit")
+            with self._page():
+                self.report.content = _error_html("tick at least one value to fit")
             return
         try:
             config = self._config()
         except OmnitunerError as exc:
-            self.report.content = _error_html(str(exc))
+            with self._page():
+                self.report.content = _error_html(str(exc))
             return
         self.result = None
-        self.accept_button.disabled = True
-        self.progress.value = 2.0
-        self.progress.visible = True
-        self.report.content = '<div id="ot-fit-running">Fitting… (in a separate process)</div>'
+        with self._page():
+            self.accept_button.disabled = True
+            self.progress.value = 2.0
+            self.progress.visible = True
+            self.report.content = ('<div id="ot-fit-running">Fitting… (in a separate '
+                                   "process)</div>")
         with self._lock:
             self._fit_seq += 1
             seq = self._fit_seq
@@ -242,30 +258,34 @@ class RobotDataPanel:
         return self._offload.run(fit_job, log, config, keys, progress=self._progress)
 
     def _progress(self, fraction: float, text: str) -> None:
-        self.progress.value = max(2.0, min(100.0, 100.0 * fraction))
+        with self._page():
+            self.progress.value = max(2.0, min(100.0, 100.0 * fraction))
 
     def _done(self, request, result: IdentifyResult) -> None:
-        if self._stale(request[0]):
-            return
-        self.result = result
-        self.progress.visible = False
-        self.report.content = result_html(result)
-        self.accept_button.disabled = not result.fitted_values()
+        with self._page():
+            if self._stale(request[0]):
+                return
+            self.result = result
+            self.progress.visible = False
+            self.report.content = result_html(result)
+            self.accept_button.disabled = not result.fitted_values()
 
     def _failed(self, request, exc: BaseException) -> None:
-        if isinstance(exc, JobCancelled) or self._stale(request[0]):
-            return  # a newer fit, another log or a closed tab stopped it
         message = str(exc) if isinstance(exc, OmnitunerError) else \
             f"the fit failed: {exc.__class__.__name__}: {exc}"
-        self.progress.visible = False
-        self.report.content = _error_html(message)
+        with self._page():
+            if isinstance(exc, JobCancelled) or self._stale(request[0]):
+                return  # a newer fit, another log or a closed tab stopped it
+            self.progress.visible = False
+            self.report.content = _error_html(message)
 
     def _accept_result(self) -> None:
         result = self.result
         if result is None:
             return
         self._accept(result.fitted_values(), result, self._source)
-        self.accept_button.disabled = True
+        with self._page():
+            self.accept_button.disabled = True
 
     def close(self) -> None:
         self._cancel_fit()

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 
 import viser
 
@@ -62,9 +63,14 @@ def default_range(key: str, config: Config) -> tuple[float, float]:
 
 
 class UncertaintyPanel:
+    """The rows of the box; ``page()`` is the session's one path to the page (its lock
+    and one atomic update)."""
+
     def __init__(self, gui: viser.GuiApi, on_change: Callable[[], None],
-                 current_config: Callable[[], Config]) -> None:
+                 current_config: Callable[[], Config],
+                 page: Callable[[], AbstractContextManager]) -> None:
         self._on_change = on_change
+        self._page = page
         self._config = current_config
         self._quiet = 0
         keys = (NONE, *numeric_keys())
@@ -114,11 +120,12 @@ class UncertaintyPanel:
 
     def _show_rows(self) -> None:
         """Show the rows in use and one empty row to add the next key."""
-        used = [str(k.value) != NONE for k, _, _ in self.rows]
-        first_free = used.index(False) if False in used else len(used)
-        for i, (k, lo, hi) in enumerate(self.rows):
-            k.visible = used[i] or i == first_free
-            lo.visible = hi.visible = used[i]
+        with self._page():
+            used = [str(k.value) != NONE for k, _, _ in self.rows]
+            first_free = used.index(False) if False in used else len(used)
+            for i, (k, lo, hi) in enumerate(self.rows):
+                k.visible = used[i] or i == first_free
+                lo.visible = hi.visible = used[i]
 
     def _key_chosen(self, i: int) -> None:
         key, lo, hi = self.rows[i]
@@ -129,26 +136,26 @@ class UncertaintyPanel:
             a, b = default_range(str(key.value), self._config())
         except ConfigError:
             a = b = 0.0
-        with self._bulk():
+        with self._page(), self._bulk():
             lo.value, hi.value = a, b
 
     def _action(self, which: str) -> None:
         if which == "Clear rows":
-            with self._bulk():
+            with self._page(), self._bulk():
                 for k, _, _ in self.rows:
                     k.value = NONE
             return
         try:
             rows = preset_rows(str(self.preset.value), self._config())
         except ConfigError as exc:
-            self.status.content = _status(str(exc), False)
+            self.show_status(str(exc), False)
             return
         self.set_rows(rows, replace_keys=True)
 
     def set_rows(self, rows: list[tuple[str, float, float]], replace_keys: bool = True) -> None:
         """Put ``rows`` into the panel: a key already there gets the new range, a new key
         the first free row."""
-        with self._bulk():
+        with self._page(), self._bulk():
             for key, a, b in rows:
                 slot = next((r for r in self.rows if str(r[0].value) == key), None)
                 if slot is None:
@@ -183,7 +190,8 @@ class UncertaintyPanel:
         return Box(tuple(varies)), samples, seed
 
     def show_status(self, text: str, ok: bool | None = None) -> None:
-        self.status.content = _status(text, ok)
+        with self._page():
+            self.status.content = _status(text, ok)
 
 
 def _status(text: str, ok: bool | None = None) -> str:

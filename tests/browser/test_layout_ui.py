@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from .conftest import shot, wait_ready
+from .ui import choose
 
 pytestmark = pytest.mark.browser
 
@@ -41,3 +42,16 @@ def test_nothing_covers_the_right_panel_at_1400_px(browser, server):
     assert edges["notesRight"] <= edges["panelLeft"], edges
     for sel, inset in edges["blocks"].items():
         assert inset >= 6, (sel, edges)
+
+
+def test_the_path_folder_shows_in_path_mode_only(page):
+    shape = page.locator("label", has_text="Path shape")
+    assert page.locator("label", has_text="Mode: step or path").is_visible()
+    assert not shape.first.is_visible()  # Step mode: the path settings would do nothing
+    choose(page, "Mode: step or path", "Path")
+    shape.first.wait_for(state="visible", timeout=15_000)
+    page.locator('#ot-status[data-mode="path"]').wait_for(timeout=60_000)
+    shot(page, "path-mode")
+    choose(page, "Mode: step or path", "Step")
+    shape.first.wait_for(state="hidden", timeout=15_000)
+    page.locator('#ot-status[data-stable="true"]').wait_for(timeout=60_000)

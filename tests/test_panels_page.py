@@ -1,0 +1,176 @@
+"""The panels change the page only through the session's page lock (``page()``), and
+the Path folder is there in Path mode only: against a real viser server, no browser."""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+from types import SimpleNamespace
+
+import pytest
+
+from sim.errors import OmnitunerError
+from tests.helpers import cfg
+
+
+class Recorder:
+    """A ``page()`` like the session's, and every message the panels queue, with
+    whether it was queued inside it."""
+
+    def __init__(self, gui) -> None:
+        self._lock = threading.RLock()
+        self._depth = 0
+        self.messages: list[tuple[str, object, bool]] = []
+        self.recording = False
+        wsi = gui._websock_interface
+        original = wsi.queue_message
+
+        def queue_message(message) -> None:
+            if self.recording:
+                self.messages.append((type(message).__name__, getattr(message, "uuid", None),
+                                      self._depth > 0))
+            original(message)
+
+        wsi.queue_message = queue_message
+
+    @contextlib.contextmanager
+    def page(self):
+        with self._lock:
+            self._depth += 1
+            try:
+                yield
+            finally:
+                self._depth -= 1
+
+    @contextlib.contextmanager
+    def watch(self, *typed):
+        """Record what is queued inside; fail if any of it was outside ``page()``.
+        ``typed``: widgets the test sets as a person would in the page (the value a
+        person types reaches the server without a message back)."""
+        self.messages.clear()
+        self.recording = True
+        try:
+            yield
+        finally:
+            self.recording = False
+        skip = {h._impl.uuid for h in typed}
+        messages = [(name, inside) for name, uuid, inside in self.messages if uuid not in skip]
+        assert messages, "nothing reached the page"
+        outside = [name for name, inside in messages if not inside]
+        assert not outside, f"queued outside the page lock: {outside}"
+
+
+@pytest.fixture(scope="module")
+def gui():
+    import viser
+
+    from tests.support.browser import free_port
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    yield server.gui
+    server.stop()
+
+
+@pytest.fixture
+def rec(gui):
+    r = Recorder(gui)
+    yield r
+    r.recording = False
+
+
+def test_the_path_folder_shows_in_path_mode_only(gui, rec):
+    from app.panels.path import PathPanel
+
+    runs = []
+    panel = PathPanel(gui, lambda: runs.append(panel.value()), rec.page)
+    assert panel.folder.visible is False  # Step mode: the path settings do nothing
+    with rec.watch(panel.mode):
+        panel.mode.value = "Path"
+    assert panel.folder.visible is True
+    assert runs and runs[-1] is not None  # and the change asked for a path run
+    with rec.watch(panel.mode):
+        panel.mode.value = "Step"
+    assert panel.folder.visible is False and runs[-1] is None
+
+
+def test_the_path_upload_message_goes_through_the_page(gui, rec):
+    from app.panels.path import CSV_KIND, PathPanel
+
+    panel = PathPanel(gui, lambda: None, rec.page)
+    panel.upload = SimpleNamespace(value=SimpleNamespace(
+        name="p.csv", content=b"t,x,y,theta\n0,0,0,0\n1,0.1,0,0\n2,0.2,0.1,0\n"))
+    with rec.watch():
+        panel._uploaded()
+    assert panel.kind.value == CSV_KIND and "3 waypoints" in panel.message.content
+    panel.upload = SimpleNamespace(value=SimpleNamespace(name="bad.csv", content=b"\xff\xfe"))
+    with rec.watch():
+        panel._uploaded()
+    assert "not UTF-8" in panel.message.content
+
+
+def test_the_limit_sentence_goes_through_the_page(gui, rec):
+    from app.panels.limit import LimitPanel, limit_key
+
+    config = cfg()
+    panel = LimitPanel(gui, lambda _r: None, rec.page)
+    try:
+        panel.update(config, 1.0)  # the problem is new: "computing", as it was built
+        with rec.watch():
+            panel._show(config, (limit_key(config), SimpleNamespace(t_min=0.5)))
+        assert "data-t-min" in panel.line.content
+        with rec.watch():
+            panel.update(config, 2.0)  # a gain change: the same problem, a new settle time
+        assert 'data-ratio="4.0"' in panel.line.content
+        with rec.watch():
+            panel._failed(config, OmnitunerError("no time-optimal move"))
+        assert "no time-optimal move" in panel.line.content
+    finally:
+        panel.close()
+
+
+def test_the_uncertainty_rows_and_status_go_through_the_page(gui, rec):
+    from app.panels.uncertainty import UncertaintyPanel
+
+    panel = UncertaintyPanel(gui, lambda: None, cfg, rec.page)
+    with rec.watch():
+        panel.set_rows([("robot.mass", 2.9, 3.1)])
+    assert panel.rows[1][0].visible  # the next free row is offered
+    with rec.watch():
+        panel.show_status("4 samples", True)
+    with rec.watch():
+        panel._action("Add preset")
+    with rec.watch():
+        panel._action("Clear rows")
+    assert not panel.rows[1][0].visible
+
+
+def test_the_robot_data_folder_goes_through_the_page(gui, rec, tmp_path):
+    from app.panels.robot_data import RobotDataPanel
+
+    shown = []
+    panel = RobotDataPanel(gui, cfg, shown.append, lambda *a: None, rec.page)
+    try:
+        log = tmp_path / "log.csv"
+        log.write_text("t,x,y,theta\n" + "".join(
+            f"{k * 0.02:.2f},{min(k, 25) * 0.02:.3f},0,0\n" for k in range(50)))
+        panel._path, panel._source = log, "log.csv"
+        with rec.watch():
+            panel._read()
+        assert shown[-1] is not None and not panel.fit.disabled
+        with rec.watch(*panel.fit_keys.values()):
+            for box in panel.fit_keys.values():
+                box.value = False
+            panel._start_fit()  # nothing ticked: says so
+        assert "tick at least one" in panel.report.content
+        with rec.watch():
+            panel._progress(0.5, "")
+        with rec.watch():
+            panel._failed((panel._fit_seq,), OmnitunerError("the fit did not converge"))
+        assert "did not converge" in panel.report.content
+        with rec.watch():
+            panel._fail_load("log.csv: no rows")
+        with rec.watch():
+            panel._remove()
+        assert shown[-1] is None and panel.fit.disabled
+    finally:
+        panel.close()
