@@ -310,3 +310,21 @@ def test_the_playback_thread_survives_a_result_switch_and_ends_with_its_session(
         assert not scene._player.is_alive()
     finally:
         server.stop()
+
+
+def test_the_poles_table_says_how_many_of_how_many_it_lists():
+    from app.views.tables import poles_table
+    from sim.linear import analyze
+
+    a = analyze(cfg())  # 9 poles, none at z = 0
+    out = poles_table(a.poles, a.damping, a.natural_freq)
+    assert out.count("<tr><td>") == 6
+    assert "6 dominant of 9 poles (largest |z|)" in out
+    assert 'data-listed="6" data-total="9"' in out
+    # with camera latency the delay line adds poles at z = 0: counted, never listed
+    poles = np.array([0.9 + 0.1j, 0.9 - 0.1j, 0.5, 0.0, 0.0])
+    out = poles_table(poles, np.ones(5), np.ones(5))
+    assert out.count("<tr><td>") == 3
+    assert "3 dominant of 5 poles (largest |z|; 2 at z = 0, pure delays, not listed)" in out
+    out = poles_table(poles[:3], np.ones(3), np.ones(3))
+    assert "all 3 poles" in out and out.count("<tr><td>") == 3

@@ -24,6 +24,7 @@ from sim.errors import OmnitunerError
 
 from ..offload import interrupter
 from ..views.images import framed, polar_image, polar_labels, stability_image
+from ..views.tables import poles_table
 from ..worker import AfterRest, LatestWins
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -124,11 +125,6 @@ class AnalysisPanel:
         img = framed(stability_image(out.map.radius, (g.kp, g.kd), kp_max, kd_max, samples),
                      kp_max, kd_max, f"{loop} Kp [{units[0]}]", f"{loop} Kd [{units[1]}]")
         m = a.to_dict()["margins"]
-        dominant = [i for i in range(len(a.poles)) if abs(a.poles[i]) > 1e-6][:6]
-        pole_rows = "".join(
-            f"<tr><td>{a.poles[i].real:+.4f} {a.poles[i].imag:+.4f}j</td>"
-            f"<td>{abs(a.poles[i]):.4f}</td><td>{a.damping[i]:.3f}</td>"
-            f"<td>{a.natural_freq[i]:.3g}</td></tr>" for i in dominant)
         verdict = "stable" if a.stable else "UNSTABLE"
 
         def num(v, unit):
@@ -145,9 +141,8 @@ class AnalysisPanel:
             f"phase margin <span data-margin='phase_margin_deg'>"
             f"{num(m['phase_margin_deg'], '°')}</span> at "
             f"{num(m['gain_crossover_rad_s'], 'rad/s')}. Both loops: "
-            + _robot_margins(a.stable, m, config.controller.rate_hz) +
-            '<table class="ot-metrics"><thead><tr><th>pole z</th><th>|z|</th><th>ζ</th>'
-            f"<th>ωn [rad/s]</th></tr></thead><tbody>{pole_rows}</tbody></table></div>")
+            + _robot_margins(a.stable, m, config.controller.rate_hz)
+            + poles_table(a.poles, a.damping, a.natural_freq) + "</div>")
         kps, kds = out.kp_sweep, out.kd_sweep
         dirs = out.directions
         r_max = max(float(np.nanmax(d.overshoot_pct)) for d in dirs.values()) * 1.1 or 1.0

@@ -101,6 +101,32 @@ def metrics_table(result: SimResult, reference: SimResult | None = None,
             f"<tbody>{''.join(rows)}</tbody></table></div>{slip_line(result)}")
 
 
+#: Poles the Analysis tab lists (the largest |z| first).
+SHOWN_POLES = 6
+
+
+def poles_table(poles, damping, natural_freq, shown: int = SHOWN_POLES) -> str:
+    """The dominant poles (largest |z| first, as :func:`sim.linear.analyze` sorts them)
+    with |z|, ζ and ωn, and a caption saying how many of how many are listed. Poles at
+    z = 0 (the camera delay's pure delays) are never listed."""
+    total = len(poles)
+    listed = [i for i in range(total) if abs(poles[i]) > 1e-6][:shown]
+    at_zero = sum(abs(p) <= 1e-6 for p in poles)
+    if len(listed) == total:
+        caption = f"all {total} poles"
+    else:
+        caption = f"{len(listed)} dominant of {total} poles (largest |z|"
+        caption += f"; {at_zero} at z = 0, pure delays, not listed)" if at_zero else ")"
+    rows = "".join(
+        f"<tr><td>{poles[i].real:+.4f} {poles[i].imag:+.4f}j</td>"
+        f"<td>{abs(poles[i]):.4f}</td><td>{damping[i]:.3f}</td>"
+        f"<td>{natural_freq[i]:.3g}</td></tr>" for i in listed)
+    return (f'<table class="ot-metrics" id="ot-poles" data-listed="{len(listed)}" '
+            f'data-total="{total}"><caption style="caption-side:top;text-align:left;'
+            f'color:#555">{caption}</caption><thead><tr><th>pole z</th><th>|z|</th>'
+            f"<th>ζ</th><th>ωn [rad/s]</th></tr></thead><tbody>{rows}</tbody></table>")
+
+
 def slip_line(result: SimResult) -> str:
     """With traction on: ``slip: wheel 1 for 0.12 s`` under the table (empty when off).
     ``data-slip-time`` holds each wheel's slip time [s], comma-separated."""
