@@ -74,9 +74,10 @@ LIMITS: dict[str, Range] = {
     "step.duration": Range(0.1, 20.0, 0.1, "s"),
 }
 
-#: Each axis of ``step.start`` and ``step.target``: x, y [m] and theta [rad].
+#: Each axis of ``step.start`` and ``step.target``: x, y [m] and theta [rad] (shown in
+#: degrees, in steps of 0.1°: a preset's 1 rad reads 57.3°, as the page's notes say).
 POSE_LIMITS = (Range(-10.0, 10.0, 0.01, "m"), Range(-10.0, 10.0, 0.01, "m"),
-               Range(-4 * math.pi, 4 * math.pi, 1.0, "rad", display=1.0 / DEG))
+               Range(-4 * math.pi, 4 * math.pi, 0.1, "rad", display=1.0 / DEG))
 
 
 def limit(key: str) -> Range:

@@ -1,5 +1,6 @@
-"""The panels change the page only through the session's page lock (``page()``), and
-the Path folder is there in Path mode only: against a real viser server, no browser."""
+"""Panels against a real viser server, no browser: they change the page only through
+the session's page lock (``page()``), the Path folder is there in Path mode only, and
+the Target θ slider reads a heading as the page's notes do."""
 
 from __future__ import annotations
 
@@ -174,3 +175,29 @@ def test_the_robot_data_folder_goes_through_the_page(gui, rec, tmp_path):
         assert shown[-1] is None and panel.fit.disabled
     finally:
         panel.close()
+
+
+def test_the_heading_reads_to_the_slider_step_and_a_preset_keeps_its_radians(gui):
+    import math
+    from dataclasses import replace
+
+    from app.panels._widgets import Inputs
+    from app.panels.step import StepPanel
+    from app.views.tables import heading_text, reference_text
+    from sim.config import StepConfig
+
+    panel = StepPanel(gui, lambda: None, Inputs(contextlib.nullcontext, lambda _t: None))
+    assert panel.theta.step == pytest.approx(0.1)
+    panel.show(StepConfig(target=(0.5, 0.3, 1.0)))  # a preset's 1 rad
+    assert panel.theta.value == pytest.approx(57.3)  # not 57: what the notes say too
+    assert heading_text(1.0) == "57.3°"
+    assert panel.value().target[2] == 1.0  # run exactly as the preset says
+    panel.theta.value = 57.4  # moved by one step: the slider's value counts
+    assert panel.value().target[2] == pytest.approx(math.radians(57.4), abs=1e-12)
+    panel.set_target(0.1, 0.2, math.radians(-30.04))  # the 3D gizmo
+    assert panel.theta.value == pytest.approx(-30.0)
+    assert panel.value().target[2] == pytest.approx(math.radians(-30.04), abs=1e-12)
+    base = cfg()
+    moved = replace(base, step=replace(base.step, target=(0.5, 0.3, 1.0)))
+    before = replace(base, step=replace(base.step, target=(0.5, 0.3, 0.5)))
+    assert "θ 57.3°" in reference_text(moved, before, "pinned")  # the reference's heading

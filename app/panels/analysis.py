@@ -9,7 +9,6 @@ it never slows a slider drag.
 from __future__ import annotations
 
 import html
-import math
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from typing import TYPE_CHECKING
@@ -24,7 +23,7 @@ from sim.errors import OmnitunerError
 
 from ..offload import interrupter
 from ..views.images import framed, polar_image, polar_labels, stability_image
-from ..views.tables import poles_table
+from ..views.tables import heading_text, poles_table
 from ..worker import AfterRest, LatestWins
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -133,7 +132,7 @@ class AnalysisPanel:
         summary = (
             f'<div id="ot-analysis" data-stable="{str(a.stable).lower()}" '
             f'style="font-size:0.85em">Linearized at θ = '
-            f"{math.degrees(config.step.target[2]):.3g}°, "
+            f"{heading_text(config.step.target[2])}, "
             f"sampled at {config.controller.rate_hz:g} Hz (ZOH): <b>{verdict}</b>, spectral "
             f"radius {a.spectral_radius:.4f}. Position loop (broken at world-x F, from its "
             f"frequency response): gain margin "

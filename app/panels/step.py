@@ -1,7 +1,9 @@
 """The Step folder: start, target and duration of the step response.
 
-Heading is shown and typed in degrees, as people think of it; the config (and every
-JSON file) keeps radians.
+Heading is shown and typed in degrees, as people think of it, to the slider's step
+(0.1°, as every note on the page shows it: :func:`app.views.tables.heading_text`); the
+config (and every JSON file) keeps radians. A preset's heading is kept exactly (1 rad,
+not 57.3°) until the slider is moved off it.
 """
 
 from __future__ import annotations
@@ -14,7 +16,16 @@ import viser
 from sim.config import StepConfig
 from sim.limits import POSE_LIMITS
 
+from ..views.tables import HEADING_DECIMALS
 from ._widgets import Inputs
+
+#: The Target θ slider's step [°].
+THETA_STEP_DEG = POSE_LIMITS[2].step
+
+
+def _shown_deg(theta: float) -> float:
+    """A heading [rad] as the slider shows it [°]."""
+    return round(math.degrees(theta), HEADING_DECIMALS) + 0.0
 
 
 class StepPanel:
@@ -24,7 +35,8 @@ class StepPanel:
         with gui.add_folder("Step"):
             self.x = inputs.slider(gui, "Target x [m]", x_range, 0.5, "m", "Target x")
             self.y = inputs.slider(gui, "Target y [m]", y_range, 0.3, "m", "Target y")
-            self.theta = inputs.slider(gui, "Target θ [°]", th_range, 57.0, "°", "Target θ")
+            self.theta = inputs.slider(gui, "Target θ [°]", th_range, _shown_deg(1.0), "°",
+                                       "Target θ")
             self.duration = inputs.slider(gui, "Duration [s]", "step.duration", 3.0, "s",
                                           "Duration")
             row = gui.add_button_group("Actions", ("Replay", "Reset to preset"))
@@ -37,7 +49,7 @@ class StepPanel:
     def value(self) -> StepConfig:
         theta = math.radians(float(self.theta.value))
         if self._theta_exact is not None and abs(math.degrees(self._theta_exact) -
-                                                 float(self.theta.value)) < 0.5:
+                                                 float(self.theta.value)) < THETA_STEP_DEG / 2:
             theta = self._theta_exact
         return StepConfig(start=self._start,
                           target=(float(self.x.value), float(self.y.value), theta),
@@ -48,7 +60,7 @@ class StepPanel:
         self._theta_exact = s.target[2]
         self.x.value = float(s.target[0])
         self.y.value = float(s.target[1])
-        self.theta.value = float(round(math.degrees(s.target[2])))
+        self.theta.value = _shown_deg(s.target[2])
         self.duration.value = float(s.duration)
 
     def set_target(self, x: float, y: float, theta: float) -> None:
@@ -57,4 +69,4 @@ class StepPanel:
         self._theta_exact = theta
         self.x.value = round(max(xr.lo, min(xr.hi, x)), 2)
         self.y.value = round(max(yr.lo, min(yr.hi, y)), 2)
-        self.theta.value = float(round(math.degrees(theta)))
+        self.theta.value = _shown_deg(theta)

@@ -12,6 +12,7 @@ import html
 import math
 
 from sim.config import Config, to_dict
+from sim.limits import POSE_LIMITS
 from sim.metrics import AxisMetrics
 from sim.simulate import SimResult
 
@@ -223,13 +224,23 @@ def input_message(text: str | None) -> str:
             f"⚠ {html.escape(text)}</div>")
 
 
+#: Decimals of a heading the page shows [°]: those of the Target θ slider's step.
+HEADING_DECIMALS = max(0, round(-math.log10(POSE_LIMITS[2].step)))
+
+
+def heading_text(theta: float) -> str:
+    """A heading [rad] as the page shows it: degrees to the Target θ slider's step
+    (1 rad reads 57.3°)."""
+    return f"{round(math.degrees(theta), HEADING_DECIMALS) + 0.0:g}°"
+
+
 def _setting_text(key: str, value) -> str:
     """One setting as the page shows it (heading in degrees, noise in mm)."""
     if key == "robot.wheel_angles_deg":
         return "wheels " + "/".join(f"{a:g}" for a in value) + "°"
     if key in ("step.start", "step.target"):
         x, y, th = value
-        return (f"{key.split('.')[1]} x {x:g} m, y {y:g} m, θ {math.degrees(th):.4g}°")
+        return f"{key.split('.')[1]} x {x:g} m, y {y:g} m, θ {heading_text(th)}"
     if key == "plant.camera_noise_pos":
         return f"camera noise {value * 1000:g} mm"
     if key == "plant.camera_noise_heading":

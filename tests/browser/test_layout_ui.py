@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from .conftest import shot, wait_ready
-from .ui import choose
+from .ui import choose, row
 
 pytestmark = pytest.mark.browser
 
@@ -55,3 +55,12 @@ def test_the_path_folder_shows_in_path_mode_only(page):
     choose(page, "Mode: step or path", "Step")
     shape.first.wait_for(state="hidden", timeout=15_000)
     page.locator('#ot-status[data-stable="true"]').wait_for(timeout=60_000)
+
+
+def test_the_presets_1_rad_heading_reads_57_3_degrees_everywhere(page):
+    box = row(page, "Target θ [°]").locator("input:not([type=hidden])").first
+    assert box.input_value() == "57.3"  # not 57: the slider steps by 0.1°
+    page.get_by_role("tab", name="Analysis").click()
+    summary = page.locator("#ot-analysis[data-stable]")
+    summary.wait_for(timeout=60_000)
+    assert "Linearized at θ = 57.3°," in summary.inner_text()
