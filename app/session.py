@@ -52,7 +52,14 @@ from .panels.step import StepPanel
 from .panels.tune import TuneHooks, TunePanel
 from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
 from .views.figures import xy_image
-from .views.plots import SECONDS, axis_plot, runout_plot, tracking_error_plot, voltage_plot
+from .views.plots import (
+    RUNOUT_SCALES,
+    SECONDS,
+    axis_plot,
+    runout_plot,
+    tracking_error_plot,
+    voltage_plot,
+)
 from .views.scene import RobotScene
 from .views.tables import (
     error_banner,
@@ -237,7 +244,7 @@ class TuningSession:
             p = runout_plot(first.config.robot)
             self.runout_plot = gui.add_uplot(p.data, p.series,
                                              title="Run-out against roller count [mm]",
-                                             scales=SECONDS, aspect=PLOT_ASPECT,
+                                             scales=RUNOUT_SCALES, aspect=PLOT_ASPECT,
                                              padding=PLOT_PADDING)
             self.runout_note = gui.add_markdown(runout_text(first.config))
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):

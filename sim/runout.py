@@ -58,6 +58,16 @@ def formula_applies(radius_mm: float, rollers: int, half_gap_mm: float = 2.0) ->
     return math.pi / rollers - half_gap_mm / radius_mm >= half_gap_mm / radius_mm
 
 
+def runout_floor(radius_mm: float, half_gap_mm: float = 2.0) -> tuple[int, float] | None:
+    """(n, run-out [mm]) where flat-chord rollers stop helping: from n rollers on a gap
+    is wider than a roller, the hub rests in the gaps and the run-out stays at
+    ``R (1 - cos(c/R))`` however many rollers are added. None without gaps (c = 0)."""
+    if half_gap_mm <= 0:
+        return None
+    n = math.floor(math.pi * radius_mm / (2.0 * half_gap_mm)) + 1  # pi/n < 2c/R
+    return n, radius_mm * (1.0 - math.cos(half_gap_mm / radius_mm))
+
+
 def formula_note(radius_mm: float, rollers: int, half_gap_mm: float = 2.0) -> str | None:
     """Why the formula does not apply (None where it does), in one line."""
     if formula_applies(radius_mm, rollers, half_gap_mm):

@@ -328,3 +328,29 @@ def test_the_poles_table_says_how_many_of_how_many_it_lists():
     assert "3 dominant of 5 poles (largest |z|; 2 at z = 0, pure delays, not listed)" in out
     out = poles_table(poles[:3], np.ones(3), np.ones(3))
     assert "all 3 poles" in out and out.count("<tr><td>") == 3
+
+
+def test_the_runout_floor_is_readable_on_its_axis_and_named_in_the_note():
+    """Beyond 24 rollers (R 30 mm, c 2 mm) the run-out stays at 0.0666 mm while the
+    formula falls to 0: on the plot's axis the two must lie well apart, and the note
+    names the floor."""
+    from app.views.plots import RUNOUT_LINEAR_MM, RUNOUT_SCALES
+    from app.views.tables import runout_text
+    from sim.runout import runout_floor
+
+    assert runout_floor(30.0, 2.0) == (24, pytest.approx(0.0666, abs=5e-5))
+    assert runout_floor(30.0, 0.0) is None
+    p = runout_plot(cfg().robot)
+    n = list(p.data[0])
+    true, formula = p.data[1][n.index(40)], p.data[2][n.index(40)]
+    assert RUNOUT_SCALES["y"]["distr"] == 4  # asinh: logarithmic above, takes 0
+    top = math.asinh(max(p.data[1]) / RUNOUT_LINEAR_MM)
+
+    def height(v):  # share of the axis from 0 to the top of the curve
+        return math.asinh(v / RUNOUT_LINEAR_MM) / top
+
+    # at 40 rollers: 0.0666 mm against 0.0021 mm. A linear axis to 7.4 mm puts both
+    # under 1 % of its height; this one puts them a quarter of it apart
+    assert true / max(p.data[1]) < 0.01 and height(true) - height(formula) > 0.25
+    text = runout_text(cfg())
+    assert "From 24 rollers on the run-out stays at **0.0666 mm**" in text

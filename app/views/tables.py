@@ -278,7 +278,7 @@ def reference_text(reference: Config, current: Config, label: str) -> str:
 
 def runout_text(config: Config) -> str:
     """The Wheels tab's note: the true run-out, the paper's formula beside it."""
-    from sim.runout import formula_note, runout_formula, runout_mm
+    from sim.runout import formula_note, runout_floor, runout_formula, runout_mm
 
     r = config.robot
     now = runout_mm(r.wheel_radius_mm, r.rollers, r.half_gap_mm)
@@ -288,5 +288,9 @@ def runout_text(config: Config) -> str:
             f"{r.wheel_radius_mm:g} mm, c = {r.half_gap_mm:g} mm, flat-chord rollers "
             f"(rolled: the hub's true bounce). Formula of eqs. (1)-(5): {formula:.3g} mm")
     text += f" — {note}." if note else " (it applies here)."
+    floor = runout_floor(r.wheel_radius_mm, r.half_gap_mm)
+    if floor is not None:
+        text += (f" From {floor[0]} rollers on the run-out stays at **{floor[1]:.3g} mm** "
+                 "(the flat part; the axis is logarithmic above 0.01 mm).")
     return text + (" The paper went from 12 rollers (≈1 mm) to 22 (0.08-0.1 mm); no single "
                    "R gives both figures.")
