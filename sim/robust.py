@@ -232,6 +232,24 @@ def box_from_identification(doc: Any, config: Config | None = None) -> tuple[Var
     return tuple(varies)
 
 
+def off_fit(doc: Any, config: Config) -> list[tuple[str, float, float]]:
+    """(key, the config's value, the fit's value) of each key an identification (the
+    JSON of ``omnituner identify --json``) determined whose value ``config`` does not
+    hold: the box of :func:`box_from_identification` is the fit's, the config's own run
+    (the "nominal") is then not the fitted robot."""
+    fitted = doc.get("fitted") if isinstance(doc, dict) else None
+    out = []
+    for key, est in (fitted or {}).items():
+        value = est.get("value") if isinstance(est, dict) else None
+        if (not isinstance(value, (int, float)) or isinstance(value, bool)
+                or key not in override_keys(config)):
+            continue
+        mine = float(_default(config, key))
+        if not math.isclose(mine, float(value), rel_tol=1e-9, abs_tol=1e-12):
+            out.append((key, mine, float(value)))
+    return out
+
+
 def row_config(config: Config, keys: Sequence[str], row: Sequence[float]) -> Config:
     """``config`` with ``keys`` set to the values of ``row``, validated, in one pass
     (each changed section is rebuilt once, the whole config once)."""

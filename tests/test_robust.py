@@ -361,3 +361,25 @@ def test_a_box_from_an_identification(tmp_path, capsys):
     code, out, err = run(capsys, "robust", "--vary-from", str(path))
     assert code == 2 and "is not JSON" in err and err.count("\n") == 1
 
+
+
+def test_a_box_from_an_identification_names_a_preset_that_is_not_the_fit(tmp_path, capsys):
+    doc = {"fitted": {"motor.alpha": {"value": 1.45, "std": 0.02, "ci95": [1.41, 1.49]},
+                      "plant.camera_latency": {"value": 1, "std": None, "ci95": [0.6, 1.2]}}}
+    path = tmp_path / "fit.json"
+    path.write_text(json.dumps(doc))
+    argv = ("robust", "--vary-from", str(path), "--samples", "0", "--set", "step.duration=1",
+            "--executor", "serial")
+    code, out, err = run(capsys, *argv)  # the preset: alpha 1.4543, latency 0
+    assert code == 0, err
+    lines = out.splitlines()
+    assert not any(line.startswith("nominal") for line in lines)
+    assert sum(line.startswith("preset ") for line in lines) == 3  # x, y, theta
+    assert ("preset: the settings as given (--preset robopersia-2005), not the fit: "
+            "motor.alpha 1.4543 (fit 1.45), plant.camera_latency 0 (fit 1); --set "
+            "motor.alpha=1.45 --set plant.camera_latency=1 runs the fitted robot as the "
+            "nominal") in lines
+    fitted = ("--set", "motor.alpha=1.45", "--set", "plant.camera_latency=1")
+    code, out, err = run(capsys, *argv, *fitted)  # the fitted robot: nominal it is
+    assert code == 0 and sum(line.startswith("nominal ") for line in out.splitlines()) == 3
+    assert "not the fit" not in out
