@@ -51,7 +51,7 @@ def test_the_path_folder_shows_in_path_mode_only(page):
     choose(page, "Mode: step or path", "Path")
     shape.first.wait_for(state="visible", timeout=15_000)
     page.locator('#ot-status[data-mode="path"]').wait_for(timeout=60_000)
-    shot(page, "path-mode")
+    shot(page, "path-folder")
     choose(page, "Mode: step or path", "Step")
     shape.first.wait_for(state="hidden", timeout=15_000)
     page.locator('#ot-status[data-stable="true"]').wait_for(timeout=60_000)
