@@ -52,7 +52,14 @@ from .panels.step import StepPanel
 from .panels.tune import TuneHooks, TunePanel
 from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
 from .views.figures import xy_image
-from .views.plots import SECONDS, axis_plot, runout_plot, tracking_error_plot, voltage_plot
+from .views.plots import (
+    RUNOUT_SCALES,
+    SECONDS,
+    axis_plot,
+    runout_plot,
+    tracking_error_plot,
+    voltage_plot,
+)
 from .views.scene import RobotScene
 from .views.tables import (
     error_banner,
@@ -66,6 +73,8 @@ from .views.tables import (
 from .worker import LatestWins
 
 PLOT_ASPECT = 2.6
+#: Width of the docked panels [px] (the tabs on the right, the settings on the left).
+LEFT_PANEL_WIDTH, RIGHT_PANEL_WIDTH = 400, 620
 #: Room around each chart [px] (top, right, bottom, left): the top y tick label is
 #: centred on the plot's top edge and would be cut off without it.
 PLOT_PADDING = (14, 10, 0, 4)
@@ -158,18 +167,18 @@ class TuningSession:
         self.robot_log: RobotLog | None = None
         self._identified: dict[str, tuple] = {}  # key -> (handle, label, value)
         self.robot_data = RobotDataPanel(gui, self.build_config, self._show_log,
-                                         self._accept_identified,
+                                         self._accept_identified, self.page,
                                          name=f"fit-{client.client_id}",
                                          offload=self.offload if isinstance(
                                              self.offload, Offloader) else None)
         for key, handle in self._identifiable_handles().items():
             handle.on_update(lambda _e, key=key: self._unmark_if_changed(key))
-        self.path = PathPanel(gui, self.changed)
+        self.path = PathPanel(gui, self.changed, self.page)
         self.step = StepPanel(gui, self.changed, self.inputs)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
         self.envelope = None  # sim.robust.RobustResult over the Uncertainty box, or None
         self.uncertainty = UncertaintyPanel(gui, lambda: self.envelopes.schedule(),
-                                            self._config_now)
+                                            self._config_now, self.page)
         self.envelopes = EnvelopeRunner(self.build_config, self.uncertainty.value,
                                         self._deliver_envelope, self._envelope_failed,
                                         self.offload, name=f"envelope-{client.client_id}")
@@ -195,7 +204,8 @@ class TuningSession:
         cid = self.client.client_id
         with self.panel.add_tab("Response", viser.Icon.CHART_LINE):
             self.status = gui.add_html(status_line(first))
-            self.limit = LimitPanel(gui, self._limit_arrived, self.offload, name=f"limit-{cid}")
+            self.limit = LimitPanel(gui, self._limit_arrived, self.page, self.offload,
+                                    name=f"limit-{cid}")
             self.metrics = gui.add_html(metrics_table(first))
             with gui.add_folder("Compare") as compare_folder:
                 self.compare = gui.add_button_group("Reference", ("Pin current", "Clear"))
@@ -234,7 +244,7 @@ class TuningSession:
             p = runout_plot(first.config.robot)
             self.runout_plot = gui.add_uplot(p.data, p.series,
                                              title="Run-out against roller count [mm]",
-                                             scales=SECONDS, aspect=PLOT_ASPECT,
+                                             scales=RUNOUT_SCALES, aspect=PLOT_ASPECT,
                                              padding=PLOT_PADDING)
             self.runout_note = gui.add_markdown(runout_text(first.config))
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):
@@ -264,9 +274,11 @@ class TuningSession:
             self.frequency = FrequencyPanel(gui, self.build_config, self.page,
                                             self.offload, name=f"frequency-{cid}")
         gui.main_panel.dock_left()
-        gui.main_panel.set_width(400)
+        gui.main_panel.set_width(LEFT_PANEL_WIDTH)
         self.panel.dock_right()
-        self.panel.set_width(690)
+        # 1400 px wide windows leave the 3D view 380 px: room for viser's notifications
+        # (20em at the top left of the view), which at 690 covered this panel's edge
+        self.panel.set_width(RIGHT_PANEL_WIDTH)
 
     @contextlib.contextmanager
     def page(self) -> Iterator[None]:

@@ -12,6 +12,7 @@ import html
 import math
 
 from sim.config import Config, to_dict
+from sim.limits import POSE_LIMITS
 from sim.metrics import AxisMetrics
 from sim.simulate import SimResult
 
@@ -99,6 +100,32 @@ def metrics_table(result: SimResult, reference: SimResult | None = None,
     return (f'{_STYLE}<div style="overflow-x:auto"><table class="ot-metrics" id="ot-metrics">'
             f"<thead><tr><th>axis</th>{head}<th>status</th>{head_worst}</tr></thead>"
             f"<tbody>{''.join(rows)}</tbody></table></div>{slip_line(result)}")
+
+
+#: Poles the Analysis tab lists (the largest |z| first).
+SHOWN_POLES = 6
+
+
+def poles_table(poles, damping, natural_freq, shown: int = SHOWN_POLES) -> str:
+    """The dominant poles (largest |z| first, as :func:`sim.linear.analyze` sorts them)
+    with |z|, ζ and ωn, and a caption saying how many of how many are listed. Poles at
+    z = 0 (the camera delay's pure delays) are never listed."""
+    total = len(poles)
+    listed = [i for i in range(total) if abs(poles[i]) > 1e-6][:shown]
+    at_zero = sum(abs(p) <= 1e-6 for p in poles)
+    if len(listed) == total:
+        caption = f"all {total} poles"
+    else:
+        caption = f"{len(listed)} dominant of {total} poles (largest |z|"
+        caption += f"; {at_zero} at z = 0, pure delays, not listed)" if at_zero else ")"
+    rows = "".join(
+        f"<tr><td>{poles[i].real:+.4f} {poles[i].imag:+.4f}j</td>"
+        f"<td>{abs(poles[i]):.4f}</td><td>{damping[i]:.3f}</td>"
+        f"<td>{natural_freq[i]:.3g}</td></tr>" for i in listed)
+    return (f'<table class="ot-metrics" id="ot-poles" data-listed="{len(listed)}" '
+            f'data-total="{total}"><caption style="caption-side:top;text-align:left;'
+            f'color:#555">{caption}</caption><thead><tr><th>pole z</th><th>|z|</th>'
+            f"<th>ζ</th><th>ωn [rad/s]</th></tr></thead><tbody>{rows}</tbody></table>")
 
 
 def slip_line(result: SimResult) -> str:
@@ -197,13 +224,23 @@ def input_message(text: str | None) -> str:
             f"⚠ {html.escape(text)}</div>")
 
 
+#: Decimals of a heading the page shows [°]: those of the Target θ slider's step.
+HEADING_DECIMALS = max(0, round(-math.log10(POSE_LIMITS[2].step)))
+
+
+def heading_text(theta: float) -> str:
+    """A heading [rad] as the page shows it: degrees to the Target θ slider's step
+    (1 rad reads 57.3°)."""
+    return f"{round(math.degrees(theta), HEADING_DECIMALS) + 0.0:g}°"
+
+
 def _setting_text(key: str, value) -> str:
     """One setting as the page shows it (heading in degrees, noise in mm)."""
     if key == "robot.wheel_angles_deg":
         return "wheels " + "/".join(f"{a:g}" for a in value) + "°"
     if key in ("step.start", "step.target"):
         x, y, th = value
-        return (f"{key.split('.')[1]} x {x:g} m, y {y:g} m, θ {math.degrees(th):.4g}°")
+        return f"{key.split('.')[1]} x {x:g} m, y {y:g} m, θ {heading_text(th)}"
     if key == "plant.camera_noise_pos":
         return f"camera noise {value * 1000:g} mm"
     if key == "plant.camera_noise_heading":
@@ -241,7 +278,7 @@ def reference_text(reference: Config, current: Config, label: str) -> str:
 
 def runout_text(config: Config) -> str:
     """The Wheels tab's note: the true run-out, the paper's formula beside it."""
-    from sim.runout import formula_note, runout_formula, runout_mm
+    from sim.runout import formula_note, runout_floor, runout_formula, runout_mm
 
     r = config.robot
     now = runout_mm(r.wheel_radius_mm, r.rollers, r.half_gap_mm)
@@ -251,5 +288,9 @@ def runout_text(config: Config) -> str:
             f"{r.wheel_radius_mm:g} mm, c = {r.half_gap_mm:g} mm, flat-chord rollers "
             f"(rolled: the hub's true bounce). Formula of eqs. (1)-(5): {formula:.3g} mm")
     text += f" — {note}." if note else " (it applies here)."
+    floor = runout_floor(r.wheel_radius_mm, r.half_gap_mm)
+    if floor is not None:
+        text += (f" From {floor[0]} rollers on the run-out stays at **{floor[1]:.3g} mm** "
+                 "(the flat part; the axis is logarithmic above 0.01 mm).")
     return text + (" The paper went from 12 rollers (≈1 mm) to 22 (0.08-0.1 mm); no single "
                    "R gives both figures.")

@@ -1,0 +1,66 @@
+"""Layout and what the page shows where, at the window sizes people use."""
+
+from __future__ import annotations
+
+import pytest
+
+from .conftest import shot, wait_ready
+from .ui import choose, row
+
+pytestmark = pytest.mark.browser
+
+#: Where each text block of the Response tab starts and what lies over its first
+#: letters (viser's notifications sit at the top left of the 3D view).
+_EDGES = """
+() => {
+  const panel = document.querySelector('[data-dock-edge="right"]').getBoundingClientRect();
+  const notes = document.querySelector('.mantine-Notifications-root[data-position="top-left"]')
+      .getBoundingClientRect();
+  const blocks = {};
+  for (const sel of ['#ot-limit', '#ot-metrics th']) {
+    const r = document.querySelector(sel).getBoundingClientRect();
+    blocks[sel] = r.left - panel.left;
+  }
+  return {panelLeft: panel.left, notesRight: notes.right, blocks};
+}
+"""
+
+
+def test_nothing_covers_the_right_panel_at_1400_px(browser, server):
+    context = browser.new_context(viewport={"width": 1400, "height": 900})
+    try:
+        pg = context.new_page()
+        pg.goto(server.url)
+        wait_ready(pg)
+        pg.locator("#ot-limit").wait_for()
+        edges = pg.evaluate(_EDGES)
+        shot(pg, "layout-1400")
+    finally:
+        context.close()
+    # a notification (viser's "Software WebGL rendering detected", say) ends left of
+    # the panel, and the panel's text is inset from its edge
+    assert edges["notesRight"] <= edges["panelLeft"], edges
+    for sel, inset in edges["blocks"].items():
+        assert inset >= 6, (sel, edges)
+
+
+def test_the_path_folder_shows_in_path_mode_only(page):
+    shape = page.locator("label", has_text="Path shape")
+    assert page.locator("label", has_text="Mode: step or path").is_visible()
+    assert not shape.first.is_visible()  # Step mode: the path settings would do nothing
+    choose(page, "Mode: step or path", "Path")
+    shape.first.wait_for(state="visible", timeout=15_000)
+    page.locator('#ot-status[data-mode="path"]').wait_for(timeout=60_000)
+    shot(page, "path-folder")
+    choose(page, "Mode: step or path", "Step")
+    shape.first.wait_for(state="hidden", timeout=15_000)
+    page.locator('#ot-status[data-stable="true"]').wait_for(timeout=60_000)
+
+
+def test_the_presets_1_rad_heading_reads_57_3_degrees_everywhere(page):
+    box = row(page, "Target θ [°]").locator("input:not([type=hidden])").first
+    assert box.input_value() == "57.3"  # not 57: the slider steps by 0.1°
+    page.get_by_role("tab", name="Analysis").click()
+    summary = page.locator("#ot-analysis[data-stable]")
+    summary.wait_for(timeout=60_000)
+    assert "Linearized at θ = 57.3°," in summary.inner_text()
