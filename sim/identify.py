@@ -490,11 +490,14 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     u, warnings = _known_input(log, base, keys)
     structural = all(k in cont for k in SCALE_KEYS)
     names, phi0, to_params, (lo, hi) = _parametrization(base, cont, structural)
+    prob = _Problem(base, log, u, to_params, progress)
+    # the central differences step fd_step either way: keep them inside the ranges (the
+    # traction plant builds a Config per member, which refuses a value out of range)
+    lo, hi = lo + prob.fd_step, hi - prob.fd_step
     p_lim, t_lim = START_BOUND
     bounds = (np.concatenate([lo, [-p_lim, -p_lim, -t_lim]]),
               np.concatenate([hi, [p_lim, p_lim, t_lim]]))
-    x0 = np.concatenate([phi0, np.zeros(3)])
-    prob = _Problem(base, log, u, to_params, progress)
+    x0 = np.clip(np.concatenate([phi0, np.zeros(3)]), bounds[0], bounds[1])
     lat_range = LIMITS[LATENCY]
     latencies = list(range(int(lat_range.lo), min(int(lat_range.hi), log.samples // 2) + 1))
     lat0 = base.plant.camera_latency

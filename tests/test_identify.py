@@ -294,3 +294,15 @@ def test_replay_on_the_traction_plant_reproduces_a_slipping_run():
         assert np.max(np.abs(replay.pose[1 - i] - run.pose)) > 1e-3  # the other floor
     with pytest.raises(ConfigError, match="needs plant.traction=on"):
         replay_batch(cfg("plant.model=exact"), runs[0].u, {"plant.friction_mu": mus})
+
+
+def test_a_friction_fit_that_starts_at_the_range_bound_runs():
+    """The central differences at a start on the range's bound stay inside the range
+    (the traction plant refused the perturbed member: 'must be between 0.01 and 1000
+    (got 0.00999001)')."""
+    _, log = slipping("exact")
+    known = cfg("plant.traction=on", f"motor.alpha={ALPHA}", f"motor.beta={BETA}",
+                f"plant.camera_latency={LATENCY}", "plant.friction_mu=0.01")
+    res = identify(log, known, "plant.friction_mu")
+    assert res.initial["plant.friction_mu"] == 0.01
+    assert res.fitted["plant.friction_mu"].value == pytest.approx(MU, rel=0.03)
