@@ -76,9 +76,9 @@ UNITS = {"motor.alpha": "N/V", "motor.beta": "kg/s", "robot.mass": "kg",
          "motor.beta/motor.alpha": "V s/m"}
 
 FD_STEP = 1e-5  # [-] central-difference step in log(parameter)
-#: ... on the traction plant, whose mode switches are located to about 1e-7 s: a step
-#: that small would difference the location's error, so a larger one (its truncation
-#: error, ~ step² / 6 relative, is still far below the noise) [-].
+#: ... on the traction plant, whose mode switches are located to about 1e-7 s: a larger
+#: step as a margin against them (measured, 1e-5 and 1e-3 agree to 1e-4 there; the
+#: truncation error, ~ step² / 6 relative, is far below the noise) [-].
 TRACTION_FD_STEP = 1e-3
 CONFIDENCE = 0.95
 MIN_SAMPLES = 10  # [-] fewest log rows a fit accepts
@@ -91,8 +91,20 @@ START_BOUND = (0.05, 0.2)
 #: Starting weights when the config has no camera noise: 1 mm and 0.01 rad.
 NOISE_GUESS = (1e-3, 1e-2)
 NOISE_FLOOR = 1e-9  # [m], [rad]: a noise-free log still gets finite weights
-#: Residuals (position, rms) beyond this are not a camera's noise: the fit warns [m].
+#: Residuals (position, rms) beyond this, and beyond MISFIT_FACTOR times the camera
+#: noise the config states, are not a camera's noise: the fit warns [m], [-].
 MISFIT_NOISE = 5e-3
+MISFIT_FACTOR = 5.0
+#: Friction coefficients a traction fit tries before it starts: the best one (with
+#: the other constants at their start) is its starting point [-].
+MU_GRID = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.5, 2.0)
+#: A traction fit searches each constant within this factor of its start: far out
+#: (α a hundred times too strong, say) the slip chatters and a replay costs seconds [-].
+TRACTION_WINDOW = 10.0
+#: 95 % point of χ² with one degree of freedom: a cost rise below it is no evidence [-].
+CHI2_95_1 = 3.841
+#: A log-constant this close to the edge of its search counts as on it [-].
+EDGE_TOL = 1e-6
 #: A fitted value whose relative std exceeds this gets a warning [-].
 POOR_REL_STD = 0.10
 #: A direction in log-parameter space this uncertain (std, a factor e) is not identified.
@@ -500,13 +512,14 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     x0 = np.clip(np.concatenate([phi0, np.zeros(3)]), bounds[0], bounds[1])
     lat_range = LIMITS[LATENCY]
     latencies = list(range(int(lat_range.lo), min(int(lat_range.hi), log.samples // 2) + 1))
+    x_start = x0
+    if base.plant.traction and len(phi0):
+        x_start, bounds = _traction_start(prob, x0, names, latencies, bounds)
     lat0 = base.plant.camera_latency
-    if config.plant.camera_noise_pos > 0:
-        prob.sigma[0] = config.plant.camera_noise_pos
-    if config.plant.camera_noise_heading > 0:
-        prob.sigma[1] = config.plant.camera_noise_heading
+    stated = np.array([config.plant.camera_noise_pos, config.plant.camera_noise_heading])
+    prob.sigma = np.where(stated > 0, stated, prob.sigma)  # the config's camera noise, if any
     try:
-        x, lat, _ = _search(prob, x0, lat0, fit_latency, latencies, bounds)
+        x, lat, _ = _search(prob, x_start, lat0, fit_latency, latencies, bounds)
         prob.reweight(x, lat)  # weights from the noise the residuals show, then refit
         prob.fitted_at = None
         x, lat, costs = _search(prob, x, lat, fit_latency, latencies, bounds)
@@ -531,16 +544,15 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     final = {k: float(v[0]) for k, v in to_params(phi[None, :]).items()} if len(phi) else {}
     if fit_latency:
         fitted[LATENCY] = _latency_estimate(costs, lat)
-    if MU in keys:
-        _check_slip(prob, phi, fitted, warnings)
+    if len(phi):
+        identifiable &= _check_edges(phi, bounds, names, fitted, warnings)
+    if base.plant.traction:
+        identifiable &= _check_traction(prob, x, lat, names, bounds, fitted, MU in keys,
+                                        warnings)
+        if MU in fitted and fitted[MU].value is None:
+            final.pop(MU, None)  # the config keeps the μ it had, not the optimiser's
     fitted = {k: fitted[k] for k in keys if k in fitted}
-    if prob.sigma[0] > MISFIT_NOISE:
-        hint = ("" if base.plant.traction else
-                "; a start that slips fits with --set plant.traction=on and "
-                "plant.friction_mu in --fit")
-        warnings.append(f"the residuals ({1000 * prob.sigma[0]:.3g} mm rms) are far above a "
-                        "camera's noise: the model misses something the log holds (the gains "
-                        f"or layout the robot ran, walls, wheel slip{hint})")
+    warnings.extend(_misfit(prob, base, config))
     fitted_config = _with_values(config, final, lat)
     camera = prob.camera(x, lat)
     camera0 = prob.camera(x0, lat0)
@@ -569,25 +581,103 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
         simulations=prob.simulations)
 
 
-def _check_slip(prob: _Problem, phi: np.ndarray, fitted: dict[str, Estimate],
-                warnings: list[str]) -> None:
-    """μ is seen only while a wheel slips: without slip in the fitted replay the log
-    bounds μ from below only, so no value is claimed."""
-    members = prob.to_params(phi[None, :]) if len(phi) else None
-    slip = replay_batch(prob.config, prob.u, members).slip_time
-    if slip is not None and float(np.max(slip)) > 0.0:
-        return
+def _check_edges(phi: np.ndarray, bounds, names: list[str], fitted: dict[str, Estimate],
+                 warnings: list[str]) -> bool:
+    """A constant that ended on the edge of its search is not determined by the log (the
+    optimum lies beyond, or the model misses something); False if any did."""
+    p = len(phi)
+    edge = (phi <= bounds[0][:p] + EDGE_TOL) | (phi >= bounds[1][:p] - EDGE_TOL)
+    for j in np.flatnonzero(edge):
+        n = names[j]
+        if n in fitted:
+            fitted[n] = Estimate(None, None, None)
+        warnings.append(f"not identifiable: {n} ended at the edge of its search "
+                        f"({math.exp(phi[j]):.4g}): the log does not determine it, or the "
+                        "model misses something the log holds")
+    return not edge.any()
+
+
+def _traction_start(prob: _Problem, x0: np.ndarray, names: list[str], latencies: list[int],
+                    bounds) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The start of a traction fit and its bounds: μ (if fitted) from the best of
+    :data:`MU_GRID` and its own start (one batch replay; a start too high for the log's
+    forces never slips, and there μ has no gradient at all), then every constant within
+    :data:`TRACTION_WINDOW` of its start."""
+    x = x0.copy()
+    p = len(x0) - 3
+    lo, hi = bounds[0].copy(), bounds[1].copy()
+    if MU in names:
+        j = names.index(MU)
+        grid = np.clip(np.log(np.concatenate([[np.exp(x0[j])], MU_GRID])), lo[j], hi[j])
+        phis = np.repeat(x0[None, :p], len(grid), axis=0)
+        phis[:, j] = grid
+        pose = replay_batch(prob.config, prob.u, prob.to_params(phis)).pose
+        prob.simulations += 1
+        costs = [min(float(np.sum(prob.weighted(prob.raw(q, la)) ** 2)) for la in latencies)
+                 for q in pose]
+        x[j] = grid[int(np.argmin(costs))]
+    span = math.log(TRACTION_WINDOW)
+    lo[:p] = np.maximum(lo[:p], x[:p] - span)
+    hi[:p] = np.minimum(hi[:p], x[:p] + span)
+    return x, (lo, hi)
+
+
+def _check_traction(prob: _Problem, x: np.ndarray, lat: int, names: list[str], bounds,
+                    fitted: dict[str, Estimate], fit_mu: bool, warnings: list[str]) -> bool:
+    """Checks of the fitted replay on the traction plant; False if one leaves μ
+    undetermined. The robot tipping makes the replay unphysical from then on. μ is
+    seen only while a wheel slips: if no wheel slips in the fitted replay, or a floor
+    that grips as well as the search allows fits as well (cost within the 95 % point
+    of χ²₁), the log bounds μ from below only, and no value is claimed."""
+    phi, delta = prob.split(x)
+    phis = [phi]
+    if fit_mu:
+        grips = phi.copy()
+        grips[names.index(MU)] = bounds[1][names.index(MU)]
+        phis.append(grips)
+    replay = replay_batch(prob.config, prob.u,
+                          prob.to_params(np.array(phis)) if len(phi) else None)
+    if replay.tip_time is not None and np.isfinite(replay.tip_time[0]):
+        warnings.append(f"the robot tips in the fitted replay (a wheel's load goes below zero "
+                        f"at {replay.tip_time[0]:.3g} s): the model is not physical from then on, "
+                        "so the fit is not to be trusted; check robot.com_height")
+    if not fit_mu:
+        return True
+    slips = replay.slip_time is not None and float(np.max(replay.slip_time[0])) > 0.0
+    cost = [float(np.sum(prob.weighted(prob.raw(prob.moved(q, delta), lat)) ** 2))
+            for q in replay.pose]
+    if slips and cost[1] - cost[0] > CHI2_95_1:
+        return True
     mu = fitted.get(MU)
-    floor = f" (μ ≥ about {mu.value:.3g})" if mu is not None and mu.value else ""
+    floor = f" (μ ≥ about {mu.value:.2g})" if slips and mu is not None and mu.value else ""
     fitted[MU] = Estimate(None, None, None)
-    warnings.append(f"not identifiable: no wheel slips in the fitted replay, so the log "
-                    f"bounds {MU} from below only{floor}: log a start hard enough to slip")
+    why = ("a floor that grips better fits as well" if slips else
+           "no wheel slips in the fitted replay")
+    warnings.append(f"not identifiable: {why}, so the log bounds {MU} from below only{floor}: "
+                    "log a start hard enough to slip (if the log does slip, start the fit "
+                    f"from a lower --set {MU}=...)")
+    return False
+
+
+def _misfit(prob: _Problem, base: Config, config: Config) -> list[str]:
+    """A warning when the residuals are far above a camera's noise (or the stated one)."""
+    if prob.sigma[0] > max(MISFIT_NOISE, MISFIT_FACTOR * config.plant.camera_noise_pos):
+        hint = ("" if base.plant.traction else
+                "; a start that slips fits with --set plant.traction=on and "
+                "plant.friction_mu in --fit")
+        return [f"the residuals ({1000 * prob.sigma[0]:.3g} mm rms) are far above a "
+                "camera's noise: the model misses something the log holds (the gains "
+                f"or layout the robot ran, walls, wheel slip{hint})"]
+    return []
 
 
 def _known_input(log: RobotLog, base: Config, keys: tuple[str, ...]
                  ) -> tuple[np.ndarray, list[str]]:
     """The voltages the fit replays (logged, or the controller's), with the warnings the
     log and the settings call for; refuses a friction fit without the traction plant."""
+    if MU in keys and base.plant.model == "paper":
+        raise ConfigError(f"fitting {MU} needs plant.model=exact or pymunk with "
+                          "plant.traction=on (the paper's model has no wheel forces)")
     if MU in keys and not base.plant.traction:
         raise ConfigError(f"fitting {MU} needs plant.traction=on (the plant without "
                           "traction never slips, so the log says nothing of the friction)")

@@ -313,12 +313,15 @@ class ReplayResult:
     """n_batch open-loop replays of one voltage sequence. t: (K+1,) [s]; pose:
     (n_batch, K+1, 3), the true (x [m], y [m], θ [rad]) at each control sample; model:
     the model that ran; slip_time: (n_batch, N) seconds each wheel slipped (the
-    traction plant), else None."""
+    traction plant), else None; tip_time: (n_batch,) the first time a wheel's load went
+    below zero (the robot tips, and what follows is not physical; NaN: never), the
+    traction plant only, else None."""
 
     t: np.ndarray
     pose: np.ndarray
     model: str
     slip_time: np.ndarray | None = None
+    tip_time: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.pose.shape[0]
@@ -371,6 +374,7 @@ def _replay_traction(config: Config, rows: list[list[float]], phys: dict[str, np
     """:func:`replay_batch` on the traction plant, one member at a time."""
     pose = np.empty((n_batch, len(rows), 3))
     slip = np.zeros((n_batch, config.robot.n_wheels))
+    tip = np.full(n_batch, np.nan)
     for i in range(n_batch):
         plant = TractionPlant(member_config(config, phys, i) if phys else config)
         for k, row in enumerate(rows):
@@ -378,5 +382,7 @@ def _replay_traction(config: Config, rows: list[list[float]], phys: dict[str, np
             if k < len(rows) - 1:
                 plant.advance(row)
         slip[i] = plant.slip_time
+        if plant.tip is not None:
+            tip[i] = plant.tip[0]
     return ReplayResult(t=frozen(t), pose=frozen(pose), model="exact+traction",
-                        slip_time=frozen(slip))
+                        slip_time=frozen(slip), tip_time=frozen(tip))

@@ -236,9 +236,9 @@ def test_friction_is_fitted_from_a_log_whose_start_slips(slip_log):
     e = res.fitted["plant.friction_mu"]
     assert res.initial["plant.friction_mu"] == 0.6
     assert e.value == pytest.approx(MU, rel=0.03)
-    assert e.ci95[0] < e.value < e.ci95[1]
     if model == "exact":  # the fit's own plant: the uncertainty is honest, not tiny
         assert abs(e.value - MU) < 4 * e.std
+        assert e.ci95[0] < MU < e.ci95[1]
     assert res.identifiable and not res.warnings and res.model == "exact+traction"
     assert res.config.plant.friction_mu == e.value
     for axis in ("x", "y"):
@@ -268,10 +268,16 @@ def test_a_log_that_never_slips_bounds_friction_from_below_only():
                    "step.duration=1.5")
     r = simulate(truth)
     assert not np.any(np.asarray(r.traction.slip_time) > 0)
-    res = identify(make_log(r.t, r.measured), cfg("plant.traction=on"), "plant.friction_mu")
+    log = make_log(r.t, r.measured)  # no target column: the config gives the target
+    known = cfg("plant.traction=on", "step.target=0.05,0.02,0.1", f"motor.alpha={ALPHA}",
+                f"motor.beta={BETA}", f"plant.camera_latency={LATENCY}")
+    res = identify(log, known, "plant.friction_mu")
     assert res.fitted["plant.friction_mu"].value is None
     assert not res.identifiable
-    assert any("no wheel slips" in w for w in res.warnings)
+    assert any("bounds plant.friction_mu from below only" in w for w in res.warnings)
+    assert res.config.plant.friction_mu == 0.6  # the config keeps its own, undetermined
+    # the bound is the most the log's forces asked of the floor, max |f_i| / N_i
+    assert "μ ≥ about 0.31" in " ".join(res.warnings)
 
 
 def test_fitting_friction_needs_traction_on():
@@ -306,3 +312,33 @@ def test_a_friction_fit_that_starts_at_the_range_bound_runs():
     res = identify(log, known, "plant.friction_mu")
     assert res.initial["plant.friction_mu"] == 0.01
     assert res.fitted["plant.friction_mu"].value == pytest.approx(MU, rel=0.03)
+
+
+def test_a_friction_fit_started_too_high_to_slip_still_finds_the_floor():
+    """Started at mu 1.5 the replay never slips (no gradient in mu at all): the fit
+    starts from the best of a grid of coefficients instead."""
+    _, log = slipping("exact")
+    known = cfg("plant.traction=on", "plant.friction_mu=1.5", f"motor.alpha={ALPHA}",
+                f"motor.beta={BETA}", f"plant.camera_latency={LATENCY}")
+    res = identify(log, known, "plant.friction_mu")
+    assert res.initial["plant.friction_mu"] == 1.5
+    assert res.fitted["plant.friction_mu"].value == pytest.approx(MU, rel=0.03)
+    assert res.identifiable and not res.warnings
+
+
+def test_a_replay_in_which_the_robot_tips_is_warned_about():
+    truth = hidden("exact", "plant.traction=on", f"plant.friction_mu={MU}",
+                   "robot.com_height=0.2", "step.duration=1")
+    r = simulate(truth)
+    assert r.traction.tip_time is not None
+    known = cfg("plant.traction=on", "robot.com_height=0.2", f"motor.alpha={ALPHA}",
+                f"motor.beta={BETA}", f"plant.camera_latency={LATENCY}")
+    res = identify(make_log(r.t, r.measured), known, "plant.friction_mu")
+    assert any("the robot tips in the fitted replay" in w for w in res.warnings)
+
+
+def test_fitting_friction_on_the_papers_model_is_refused_with_what_to_set():
+    r = simulate(cfg("plant.model=exact", "step.duration=1"))
+    with pytest.raises(ConfigError, match="needs plant.model=exact or pymunk with "
+                                          "plant.traction=on"):
+        identify(make_log(r.t, r.measured), cfg("plant.model=paper"), "plant.friction_mu")
