@@ -19,7 +19,7 @@ from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.limit import LimitResult, limit_sentence, minimum_time
 
-from ..offload import interrupter
+from ..offload import interrupter, run_in
 from ..worker import AfterRest, LatestWins
 
 LIMIT_DELAY = 0.5  # [s] settings at rest before the minimum time is recomputed
@@ -85,9 +85,7 @@ class LimitPanel:
             self.line.content = self._html()
 
     def _compute(self, config: Config) -> tuple[tuple, LimitResult]:
-        if self._offload is not None:
-            return limit_key(config), self._offload.run(minimum_time, config)
-        return limit_key(config), minimum_time(config)
+        return limit_key(config), run_in(self._offload, minimum_time, config)
 
     def _show(self, config: Config, out: tuple[tuple, LimitResult]) -> None:
         key, result = out

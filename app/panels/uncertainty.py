@@ -246,14 +246,13 @@ class EnvelopeRunner:
     def _compute(self, request):
         from sim.robust import robust, sample_box
 
+        from ..offload import run_in
+
         config, box = request
         if box is None:
             return None
         b, samples, seed = box
-        sampled = sample_box(config, b, samples, seed)
-        if self._offload is not None:
-            return self._offload.run(robust, config, sampled)
-        return robust(config, sampled)
+        return run_in(self._offload, robust, config, sample_box(config, b, samples, seed))
 
     def idle(self, timeout: float = 10.0) -> bool:
         return self.worker.idle(timeout)
