@@ -52,7 +52,7 @@ from .config import Config
 from .controller import PDController
 from .errors import ConfigError, LogError, OmnitunerError
 from .limits import LIMITS
-from .plants import PARAM_KEYS, TRACTION_PARAM_KEYS
+from .plants import PARAM_KEYS, TRACTION_PARAM_KEYS, member_config
 from .robotlog import RobotLog
 from .simulate import replay_batch, simulate
 
@@ -358,6 +358,10 @@ class _Problem:
         r = self.residual(x, latency)
         return float(r @ r)
 
+    def pose_cost(self, pose: np.ndarray, latency: int, delta: np.ndarray) -> float:
+        """The weighted sum of squares of one replayed ``pose`` (K+1, 3) started δ away."""
+        return float(np.sum(self.weighted(self.raw(self.moved(pose, delta), latency)) ** 2))
+
     def fit(self, x0: np.ndarray, latency: int, bounds) -> np.ndarray:
         sol = least_squares(lambda x: self.residual(x, latency),
                             np.clip(x0, bounds[0] + 1e-12, bounds[1] - 1e-12),
@@ -613,8 +617,7 @@ def _traction_start(prob: _Problem, x0: np.ndarray, names: list[str], latencies:
         phis[:, j] = grid
         pose = replay_batch(prob.config, prob.u, prob.to_params(phis)).pose
         prob.simulations += 1
-        costs = [min(float(np.sum(prob.weighted(prob.raw(q, la)) ** 2)) for la in latencies)
-                 for q in pose]
+        costs = [min(prob.pose_cost(q, la, x0[-3:]) for la in latencies) for q in pose]
         x[j] = grid[int(np.argmin(costs))]
     span = math.log(TRACTION_WINDOW)
     lo[:p] = np.maximum(lo[:p], x[:p] - span)
@@ -644,8 +647,7 @@ def _check_traction(prob: _Problem, x: np.ndarray, lat: int, names: list[str], b
     if not fit_mu:
         return True
     slips = replay.slip_time is not None and float(np.max(replay.slip_time[0])) > 0.0
-    cost = [float(np.sum(prob.weighted(prob.raw(prob.moved(q, delta), lat)) ** 2))
-            for q in replay.pose]
+    cost = [prob.pose_cost(q, lat, delta) for q in replay.pose]
     if slips and cost[1] - cost[0] > CHI2_95_1:
         return True
     mu = fitted.get(MU)
@@ -803,14 +805,9 @@ def _value(config: Config, key: str) -> Any:
 
 
 def _with_values(config: Config, params: dict[str, float], latency: int) -> Config:
-    m, r, p = config.motor, config.robot, config.plant
-    m = replace(m, alpha=params.get("motor.alpha", m.alpha), beta=params.get("motor.beta",
-                                                                               m.beta))
-    r = replace(r, mass=params.get("robot.mass", r.mass),
-                inertia=params.get("robot.inertia", r.inertia))
-    return replace(config, motor=m, robot=r,
-                   plant=replace(p, camera_latency=latency,
-                                 friction_mu=params.get(MU, p.friction_mu)))
+    """``config`` with the constants ``params`` (as one batch member) and the latency."""
+    c = member_config(config, params, 0)
+    return replace(c, plant=replace(c.plant, camera_latency=latency))
 
 
 
