@@ -46,15 +46,41 @@ def test_drive_direction_is_position_turned_a_quarter():
     np.testing.assert_allclose(D[1], [-math.sin(11 * math.pi / 18), math.cos(11 * math.pi / 18)])
 
 
+def contact_points(angles, theta: float, q) -> np.ndarray:
+    """The wheels' contact points in the world for pose q = (x, y, θ): geometry only."""
+    c, s_ = math.cos(q[2]), math.sin(q[2])
+    R = np.array([[c, -s_], [s_, c]])
+    return q[:2] + wheel_positions(angles, L) @ R.T
+
+
+def world_drive_directions(angles, q) -> np.ndarray:
+    c, s_ = math.cos(q[2]), math.sin(q[2])
+    return drive_directions(angles) @ np.array([[c, -s_], [s_, c]]).T
+
+
+def net_wrench(angles, q, f) -> np.ndarray:
+    """Σ fᵢ dᵢ and Σ (rᵢ × dᵢ) fᵢ summed in the world: the generalized force by geometry."""
+    d = world_drive_directions(angles, q)
+    r = contact_points(angles, 0.0, q) - q[:2]
+    force = (np.asarray(f)[:, None] * d).sum(axis=0)
+    torque = float(np.sum(np.asarray(f) * (r[:, 0] * d[:, 1] - r[:, 1] * d[:, 0])))
+    return np.array([force[0], force[1], torque])
+
+
 @settings(max_examples=60, deadline=None)
 @given(theta=st.floats(-10, 10), qdot=st.lists(st.floats(-3, 3), min_size=3, max_size=3),
        f=st.lists(st.floats(-20, 20), min_size=3, max_size=3))
-def test_power_balance_needs_the_transpose(theta, qdot, f):
-    """f·v = Q·q̇ with Q = P̂ᵀ f: the wheel forces' power equals the body's."""
-    P = p_hat(PAPER, L, theta)
-    v = P @ np.array(qdot)
-    Q = b_matrix(PAPER, L, theta) @ np.array(f)
-    assert np.dot(f, v) == pytest.approx(np.dot(Q, qdot), abs=1e-9)
+def test_rim_speeds_and_generalized_force_agree_with_the_geometry(theta, qdot, f):
+    """Eq. (17) against finite differences of the contact points, and Q = P̂ᵀ f against the
+    forces and torques summed in the world, so the power balance f·v = Q·q̇ is no identity."""
+    q, qd = np.array([0.3, -0.2, theta]), np.array(qdot)
+    h = 1e-6
+    travel = (contact_points(PAPER, 0.0, q + h * qd) - contact_points(PAPER, 0.0, q - h * qd))
+    rim = np.einsum("ij,ij->i", travel / (2 * h), world_drive_directions(PAPER, q))
+    np.testing.assert_allclose(p_hat(PAPER, L, theta) @ qd, rim, atol=1e-7)
+    Q = net_wrench(PAPER, q, f)
+    np.testing.assert_allclose(b_matrix(PAPER, L, theta) @ np.array(f), Q, atol=1e-9)
+    assert np.dot(f, rim) == pytest.approx(np.dot(Q, qd), abs=1e-6)
 
 
 def test_power_balance_fails_without_the_transpose():
@@ -79,30 +105,55 @@ def test_the_notes_table_of_drive_direction_sums():
 layouts = st.lists(st.floats(-180, 180), min_size=3, max_size=6)
 
 
+@pytest.mark.parametrize("angles", [(0, 120, -120), (45, 135, -135, -45),
+                                    (0, 60, 120, 180, 240, 300)])
+@pytest.mark.parametrize("theta", [0.0, 0.7, -2.5])
+def test_b_pinv_is_the_hand_derived_inverse_on_symmetric_robots(angles, theta):
+    """With Σ dᵢdᵢᵀ = N/2 I and Σ dᵢ = 0, P̂ᵀP̂ = diag(N/2, N/2, N L²), so
+    B⁺ = P̂ diag(2/N, 2/N, 1/(N L²)): fᵢ = (2/N) dᵢ·F + τ/(N L), written out by hand here."""
+    n = len(angles)
+    a = np.radians(angles)
+    c, s_ = math.cos(theta), math.sin(theta)
+    F, tau = np.array([1.3, -0.4]), 0.05
+    F_body = np.array([c * F[0] + s_ * F[1], -s_ * F[0] + c * F[1]])
+    by_hand = (2 / n) * (-np.sin(a) * F_body[0] + np.cos(a) * F_body[1]) + tau / (n * L)
+    np.testing.assert_allclose(b_pinv(angles, L, theta) @ np.array([*F, tau]), by_hand,
+                               atol=1e-12)
+
+
 @settings(max_examples=80, deadline=None)
 @given(angles=layouts, theta=st.floats(-4, 4),
-       qdot=st.lists(st.floats(-2, 2), min_size=3, max_size=3))
-def test_inverse_after_forward_kinematics_returns_the_input(angles, theta, qdot):
+       wrench=st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+def test_b_pinv_gives_the_least_force_that_makes_the_wrench(angles, theta, wrench):
+    """B⁺ w is the minimum-norm f with B f = w: the solution of the KKT system
+    [I Bᵀ; B 0] [f; λ] = [0; w], solved directly (no pseudo-inverse), on any usable layout."""
     if condition_number(angles) > 50:
         return
-    P = p_hat(angles, L, theta)
-    v = P @ np.array(qdot)
-    np.testing.assert_allclose(np.linalg.pinv(P) @ v, qdot, atol=1e-9)
-    # B⁺ is a right inverse of B: the wheel forces it gives produce the asked force
-    wrench = np.array([1.0, -2.0, 0.3])
-    np.testing.assert_allclose(b_matrix(angles, L, theta) @ b_pinv(angles, L, theta) @ wrench,
-                               wrench, atol=1e-9)
+    B = b_matrix(angles, L, theta)
+    n = B.shape[1]
+    kkt = np.block([[np.eye(n), B.T], [B, np.zeros((3, 3))]])
+    f = np.linalg.solve(kkt, np.concatenate([np.zeros(n), wrench]))[:n]
+    np.testing.assert_allclose(b_pinv(angles, L, theta) @ np.array(wrench), f, atol=1e-8)
 
 
 @settings(max_examples=40, deadline=None)
-@given(angles=layouts)
-def test_decoupled_mapping_acts_like_projection_on_a_symmetric_robot(angles):
+@given(angles=layouts, theta=st.floats(-4, 4))
+def test_decoupled_mapping_acts_like_projection_on_a_symmetric_robot(angles, theta):
+    """The wheel commands of the decoupled mapping, summed as forces and torques in the
+    world (not through B), push along the commanded body direction only: the net wrench
+    is diag(N/2, N/2, N L) [F_body; W] turned into the world, as a symmetric robot's
+    projection gives."""
     if condition_number(angles) > 50:
         return
     n = len(angles)
-    M_map = mapping_matrix(angles, L, "decoupled")
-    np.testing.assert_allclose(b_matrix(angles, L) @ M_map, np.diag([n / 2, n / 2, n * L]),
-                               atol=1e-9)
+    cmd = np.array([0.8, -0.5, 0.3])   # F_body x, y and W_theta
+    U = mapping_matrix(angles, L, "decoupled") @ cmd
+    q = np.array([0.0, 0.0, theta])
+    c, s_ = math.cos(theta), math.sin(theta)
+    want_body = np.array([n / 2 * cmd[0], n / 2 * cmd[1]])
+    want = np.array([c * want_body[0] - s_ * want_body[1], s_ * want_body[0] + c * want_body[1],
+                     n * L * cmd[2]])
+    np.testing.assert_allclose(net_wrench(angles, q, U), want, atol=1e-9)
 
 
 def test_projection_is_already_decoupled_only_when_symmetric():
