@@ -24,7 +24,7 @@ from .limits import LIMITS, POSE_LIMITS
 from .textnum import got as _got
 from .textnum import parse_float, parse_int, shown
 
-MODELS = ("pymunk", "exact", "paper")
+MODELS = ("pymunk", "exact", "paper", "mujoco")
 MAPPINGS = ("projection", "decoupled", "compensated")
 DERIVATIVES = ("measurement", "error")
 MIN_WHEELS, MAX_WHEELS = 3, 6
@@ -236,7 +236,8 @@ class ControllerConfig:
 class PlantConfig:
     """What stands in for the real robot and its camera."""
 
-    model: str = "pymunk"  # "pymunk", "exact" (first principles) or "paper" (eq. 23)
+    model: str = "pymunk"  # "pymunk", "exact" (first principles), "paper" (eq. 23) or
+    #: "mujoco" (the contact plant of sim.contact: rollers as bodies on a floor)
     substeps: int = 20  # [-] pymunk steps per control period
     camera_noise_pos: float = 0.0  # [m] std of the camera's position noise
     camera_noise_heading: float = 0.0  # [rad] std of the camera's heading noise
@@ -310,6 +311,10 @@ class Config:
         if self.plant.traction and self.plant.roller_ripple:
             raise ConfigError("plant.traction and plant.roller_ripple cannot both be on "
                               "(slip with a varying rolling radius is not modelled)")
+        if self.plant.roller_ripple and self.plant.model == "mujoco":
+            raise ConfigError(
+                "plant.roller_ripple is for the exact and pymunk plants: the contact plant "
+                "(plant.model=mujoco) has the rollers themselves")
         if self.plant.walls and self.plant.model != "pymunk":
             raise ConfigError("plant.walls needs plant.model=pymunk")
         if self.plant.walls:

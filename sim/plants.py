@@ -220,7 +220,7 @@ class ModelPlant:
                  model: str | None = None, params: dict[str, Any] | None = None,
                  steps: int | None = None) -> None:
         self.b = backend
-        self.model = model or ("exact" if config.plant.model == "pymunk" else config.plant.model)
+        self.model = model or ("paper" if config.plant.model == "paper" else "exact")
         r = config.robot
         self.n = r.n_wheels
         self.dx = [float(v) for v in drive_directions(r.wheel_angles_deg)[:, 0]]
@@ -706,6 +706,10 @@ def make_plant(config: Config):
     """The plant ``config.plant.model`` names, at ``config.step.start``, at rest."""
     if config.plant.model == "pymunk":
         return PymunkPlant(config)
+    if config.plant.model == "mujoco":
+        from .contact import ContactPlant  # mujoco is an optional extra
+
+        return ContactPlant(config)
     if config.plant.traction:
         return TractionPlant(config)
     return ModelPlant(config)

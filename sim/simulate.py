@@ -123,6 +123,10 @@ MAX_INTEGRATION_STEPS = 100_000
 def integration_steps(config: Config, model: str | None = None) -> int:
     """How many integration steps one simulation of ``config`` takes on ``model``."""
     model = model or config.plant.model
+    if model == "mujoco":
+        from .contact import contact_steps
+
+        return config.samples * contact_steps(config)
     per_period = config.plant.substeps if model == "pymunk" else rk4_steps(config)
     return config.samples * per_period
 
@@ -136,6 +140,8 @@ def check_budget(config: Config, model: str | None = None) -> None:
     c, p = config.controller, config.plant
     if model == "pymunk":
         per = f"plant.substeps = {p.substeps}"
+    elif model == "mujoco":
+        per = "the contact plant's MuJoCo steps per period"
     else:
         per = (f"{rk4_steps(config)} RK4 steps per period, set by robot.mass = "
                f"{config.robot.mass:g} kg, robot.inertia = {config.robot.inertia:g} kg m^2"
@@ -172,7 +178,7 @@ def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> S
     controller = PDController(config) if u0 is None else None
     poses, vels, meas, us = _run(plant, controller, Camera(config, n), n, u0)
     trace = None
-    if config.plant.traction:
+    if config.plant.traction or config.plant.model == "mujoco":
         plant.record(us[-1])
         trace = plant.trace()
     pose = np.array(poses)
