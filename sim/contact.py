@@ -80,8 +80,11 @@ ROLLER_MASS_SHARE = 0.25
 ROLLER_RADIUS_SHARE = 0.6
 #: The chassis tilted further than this [deg] has tipped.
 TIP_ANGLE_DEG = 30.0
-#: A contact point sliding faster than this [m/s] counts as slip.
-SLIP_SPEED = 0.01
+#: A wheel slips where its contacts together pass at least this share of mu N (they
+#: are on the friction cone) ...
+CONE_SHARE = 0.98
+#: ... and slides faster than this [m/s] (soft contacts creep a little below it).
+SLIP_SPEED = 0.005
 
 
 def roller_geometry(config: Config) -> dict[str, float]:
@@ -402,7 +405,8 @@ class ContactPlant:
         mj, m, d = self._mj, self.model, self.data
         n = self.n
         force, load = [0.0] * n, [0.0] * n
-        touching, slip = [False] * n, [False] * n
+        touching = [False] * n
+        tangential, sliding = [0.0] * n, [0.0] * n
         yaw = _yaw(d.qpos[3:7])
         c, s = math.cos(yaw), math.sin(yaw)
         vel6 = np.zeros(6)
@@ -427,8 +431,11 @@ class ContactPlant:
             w, v = vel6[:3], vel6[3:]
             r = con.pos - d.xpos[body]
             vp = v + np.cross(w, r)
-            if math.hypot(vp[0], vp[1]) > SLIP_SPEED:
-                slip[i] = True
+            tangential[i] += math.hypot(self._force6[1], self._force6[2])
+            sliding[i] = max(sliding[i], math.hypot(vp[0], vp[1]))
+        # a wheel slips when its contacts together are on the friction cone and slide
+        slip = [touching[i] and tangential[i] >= CONE_SHARE * self.mu * load[i]
+                and sliding[i] > SLIP_SPEED for i in range(n)]
         rim = [float(d.qvel[a]) * self.R for a in self._axle_dof]
         contact = []
         for i, b in enumerate(self._wheel_body):
@@ -494,3 +501,60 @@ class ContactTrace(TractionTrace):
         out["hub_height"] = self.hub_height.tolist()
         out["lift_intervals"] = [[list(s) for s in w] for w in self.lift_intervals(t)]
         return out
+
+
+@dataclass(frozen=True)
+class HubProfile:
+    """Hub height of one wheel measured in the contact simulation while that wheel is
+    rolled slowly: phi (M,) its rotation [rad] from a roller's middle, height (M,) its
+    axle above the floor [mm]."""
+
+    phi: np.ndarray
+    height: np.ndarray
+
+    @property
+    def runout_mm(self) -> float:
+        """Peak-to-peak of the measured hub height [mm]."""
+        return float(self.height.max() - self.height.min())
+
+
+#: Rim speed [m/s] at which :func:`hub_profile` rolls a wheel ...
+PROFILE_SPEED = 0.01
+#: ... under a speed servo of this gain [V per m/s] on top of the motor's own law.
+PROFILE_GAIN = 400.0
+
+
+def hub_profile(config: Config, wheel: int = 0, periods: float = 1.0,
+                settings: ContactSettings = SETTINGS) -> HubProfile:
+    """Roll wheel ``wheel`` of the robot at rest slowly (:data:`PROFILE_SPEED`, the
+    other wheels at u = 0) over ``periods`` roller periods and record its hub height
+    against its rotation angle, one sample per MuJoCo step."""
+    import mujoco
+
+    r = config.robot
+    if not 0 <= wheel < r.n_wheels:
+        raise ConfigError(f"wheel must be 1 to {r.n_wheels} (got {wheel + 1})")
+    plant = ContactPlant(config, settings, start=(0.0, 0.0, 0.0))
+    m, d = plant.model, plant.data
+    R = plant.R
+    alpha, beta = config.motor.alpha, config.motor.beta
+    dof, qa, body = plant._axle_dof[wheel], plant._axle_q[wheel], plant._wheel_body[wheel]
+    span = periods * 2.0 * math.pi / r.rollers
+    u_ff = beta * PROFILE_SPEED / alpha
+    phi, height = [], []
+    steps = int(math.ceil(1.2 * span * R / PROFILE_SPEED / m.opt.timestep))
+    for _ in range(steps):
+        rim = float(d.qvel[dof]) * R
+        u = u_ff + PROFILE_GAIN * (PROFILE_SPEED - rim)
+        d.ctrl[:] = 0.0
+        d.ctrl[wheel] = max(-config.motor.u_max, min(config.motor.u_max, u))
+        mujoco.mj_step(m, d)
+        a = float(d.qpos[qa])
+        if a > span:
+            break
+        phi.append(a)
+        height.append(float(d.xpos[body][2]) * 1000.0)
+    ph, h = np.array(phi), np.array(height)
+    for x in (ph, h):
+        x.setflags(write=False)
+    return HubProfile(phi=ph, height=h)

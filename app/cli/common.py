@@ -87,6 +87,21 @@ def config_from(args: argparse.Namespace):
     return apply_overrides(library(args).load(args.preset), args.overrides)
 
 
+def batch_config_from(args: argparse.Namespace, command: str):
+    """:func:`config_from` for a command that runs batches (tune, robust, identify): the
+    contact plant has no batch, so ``plant.model=mujoco`` runs as ``exact``, said in one
+    line on stderr."""
+    import sys
+    from dataclasses import replace
+
+    config = config_from(args)
+    if config.plant.model != "mujoco":
+        return config
+    print(f"{command} runs batches on the exact plant: plant.model=mujoco (the contact "
+          "plant) has no batch, so exact stands in for it", file=sys.stderr)
+    return replace(config, plant=replace(config.plant, model="exact"))
+
+
 def dump(obj: Any) -> str:
     return json.dumps(obj, allow_nan=False)
 

@@ -58,7 +58,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from sim.identify import UNITS, identify, parse_fit
     from sim.robotlog import read_log
 
-    config = common.config_from(args)
+    config = common.batch_config_from(args, "identify")
     keys = parse_fit(args.fit)
     log = read_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
     result = identify(log, config, keys)

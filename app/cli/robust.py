@@ -29,7 +29,7 @@ def nominal_label(args: argparse.Namespace, config) -> tuple[str, str | None]:
 def cmd_robust(args: argparse.Namespace) -> int:
     from sim.robust import robust
 
-    config = common.config_from(args)
+    config = common.batch_config_from(args, "robust")
     if not common.has_box(args):
         raise OmnitunerError("robust needs at least one --vary KEY=LO:HI, "
                              "e.g. --vary motor.u_max=10.8:12.6")

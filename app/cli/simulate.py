@@ -86,6 +86,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _print_traction(config, result, loads, floor) -> None:
+    if config.plant.model == "mujoco" and result.traction is not None:
+        tr = result.traction
+        lifted = [i + 1 for i in range(tr.touching.shape[1]) if not tr.touching[:, i].all()]
+        print(f"contact plant mu {config.plant.friction_mu:g}: {result.slip_summary}; "
+              f"lift-off: {', '.join(f'wheel {i}' for i in lifted) if lifted else 'none'}")
+        return
     if loads is not None:
         print(f"traction mu {config.plant.friction_mu:g}: wheel loads {loads.text()}; "
               f"{floor.text()}")

@@ -13,7 +13,7 @@ from .common import fmt
 def cmd_tune(args: argparse.Namespace) -> int:
     from sim.tuning import tune
 
-    config = common.config_from(args)
+    config = common.batch_config_from(args, "tune")
     specs = common.specs_from(args)
     common.check_robust(args, config)
     if args.robust:

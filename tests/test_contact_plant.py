@@ -1,0 +1,194 @@
+"""The contact plant (plant.model=mujoco, sim/contact.py) against the formula plants.
+
+Each test would fail on a wrong model: a wheel driving the wrong way or with the wrong
+inertia moves the step; rollers of the wrong shape move the hub-height profile; a
+floor with the wrong friction moves the slip onset; a chassis with the wrong centre of
+mass drifts or tips. Runs are short and shared through module fixtures.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from sim.config import Config, apply_overrides  # noqa: E402
+from sim.contact import ContactPlant, hub_profile, model_xml  # noqa: E402
+from sim.errors import ConfigError  # noqa: E402
+from sim.plants import TractionPlant  # noqa: E402
+from sim.runout import hub_height, runout_numeric  # noqa: E402
+from sim.simulate import simulate  # noqa: E402
+from sim.traction import wheel_loads  # noqa: E402
+
+#: Many rollers (the gap and the roller equally wide, so each corner of the polygon
+#: turns the wheel by only pi/n), a floor that grips, stiff contacts.
+SMOOTH = ["robot.half_gap_mm=0.78", "robot.rollers=60", "plant.friction_mu=5"]
+
+
+def _cfg(*overrides: str) -> Config:
+    return apply_overrides(Config(), list(overrides))
+
+
+@pytest.fixture(scope="module")
+def smooth_step():
+    """A 3 s closed-loop step on the contact plant and on the rolling plant with the
+    same rim and rotor inertia (the traction plant at mu = 1000 never slips)."""
+    contact = simulate(_cfg(*SMOOTH, "plant.model=mujoco"))
+    rolling = simulate(_cfg(*SMOOTH, "plant.model=exact", "plant.traction=on",
+                            "plant.friction_mu=1000"))
+    return contact, rolling
+
+
+def test_step_agrees_with_the_rolling_plant(smooth_step):
+    contact, rolling = smooth_step
+    d = contact.pose - rolling.pose
+    # the whole path: within 20 mm and 40 mrad (the flat-chord rollers' polygon rolling
+    # and the two-point scrub of a flat chord cost a few % of speed, docs/physics.md)
+    assert np.hypot(d[:, 0], d[:, 1]).max() < 0.020
+    assert np.abs(d[:, 2]).max() < 0.040
+    # where it comes to rest: within 2 mm and 10 mrad (the hub settles in a low spot)
+    assert math.hypot(d[-1, 0], d[-1, 1]) < 0.002
+    assert abs(d[-1, 2]) < 0.010
+    assert contact.stable
+
+
+def test_wheels_drive_the_right_way():
+    """One control period from rest: the chassis accelerates as the rolling plant's
+    (same inertia) within 15 % on every axis that moves, with the same signs."""
+    config = _cfg(*SMOOTH, "plant.model=mujoco")
+    U = [6.0, -3.0, 2.0]
+    p = ContactPlant(config)
+    ref = TractionPlant(_cfg(*SMOOTH, "plant.model=exact", "plant.traction=on",
+                             "plant.friction_mu=1000"))
+    p.advance(U)
+    ref.advance(U)
+    v, r = np.array(p.velocity()), np.array(ref.velocity())
+    assert np.all(np.sign(v) == np.sign(r))
+    assert np.all(np.abs(v - r) < 0.15 * np.abs(r))
+
+
+@pytest.mark.parametrize("rollers", [10, 22, 30])
+def test_hub_height_is_the_numeric_runout(rollers):
+    """Rolled slowly at rest, the hub rises and falls by runout_numeric (the chord
+    profile of eqs. 1-5, the hub dropping into the gap from 24 rollers on) within 5 µm,
+    and its height follows hub_height(phi) within 5 µm once the contact's penetration
+    (a constant) is taken off."""
+    config = _cfg(f"robot.rollers={rollers}", "plant.model=mujoco", "plant.friction_mu=2")
+    prof = hub_profile(config)
+    r = config.robot
+    expected = runout_numeric(r.wheel_radius_mm, rollers, r.half_gap_mm)
+    assert abs(prof.runout_mm - expected) < 0.005
+    formula = hub_height(prof.phi, r.wheel_radius_mm, rollers, r.half_gap_mm)
+    offset = float(np.median(formula - prof.height))
+    assert 0.0 < offset < 0.02  # the rollers sink a few µm into the floor
+    assert np.abs(prof.height + offset - formula).max() < 0.005
+
+
+def _first_slip(plant, config: Config, pattern: list[float], rate: float = 12.0):
+    """Ramp the voltages ``rate * t * pattern`` [V] open loop; (wheel, voltage [V]) of
+    the first slip of ``pattern``'s largest entry."""
+    T = config.controller.period
+    steps = int(1.2 / T)
+    for k in range(steps):
+        plant.advance([rate * k * T * p for p in pattern])
+    slip = plant.trace().slip
+    assert slip.any(), "no wheel slipped on the ramp"
+    k = int(np.argmax(slip.any(axis=1)))
+    return int(np.argmax(slip[k])), rate * k * T
+
+
+def test_slip_onset_matches_the_traction_plant():
+    """The lightly loaded front wheel slips first on a ramp that drives it hardest,
+    at the voltage the traction plant gives (within 15 %)."""
+    base = ["plant.friction_mu=0.4", "controller.rate_hz=200"]
+    pattern = [1.0, -0.5, -0.5]
+    ref_cfg = _cfg(*base, "plant.model=exact", "plant.traction=on")
+    wheel_ref, u_ref = _first_slip(TractionPlant(ref_cfg), ref_cfg, pattern)
+    cfg = _cfg(*base, "plant.model=mujoco")
+    wheel, u = _first_slip(ContactPlant(cfg), cfg, pattern)
+    assert wheel == wheel_ref == 0
+    assert abs(u - u_ref) < 0.15 * u_ref
+
+
+@pytest.fixture(scope="module")
+def at_rest():
+    config = _cfg("plant.model=mujoco")
+    p = ContactPlant(config)
+    for _ in range(config.samples):
+        p.advance([0.0] * config.robot.n_wheels)
+    p.record([0.0] * config.robot.n_wheels)
+    return config, p
+
+
+def test_at_rest_it_stays(at_rest):
+    config, p = at_rest
+    x, y, th = p.pose()
+    assert math.hypot(x, y) < 1e-5  # 0.01 mm in 3 s
+    assert abs(th) < 1e-5
+    assert p.tip is None
+    tilt = p.data.xmat[1].reshape(3, 3)[2, 2]  # cos of the chassis' tilt
+    assert tilt > math.cos(math.radians(0.5))
+
+
+def test_loads_at_rest_are_the_static_loads(at_rest):
+    """The floor carries each wheel's static load of sim.traction (the centre of mass
+    is where the config puts it) within 1 %."""
+    config, p = at_rest
+    load = p.trace().load[-1]
+    expected = wheel_loads(config).static
+    assert np.allclose(load, expected, rtol=0.01)
+
+
+def test_a_high_centre_of_mass_does_not_tip_at_rest():
+    config = _cfg("plant.model=mujoco", "robot.com_height=0.08")
+    p = ContactPlant(config)
+    for _ in range(25):
+        p.advance([0.0] * 3)
+    p.record([0.0] * 3)
+    assert p.tip is None
+    assert np.allclose(p.trace().load[-1], wheel_loads(config).static, rtol=0.01)
+
+
+def test_mass_inertia_and_centre_of_mass_are_the_configs():
+    import mujoco
+
+    config = _cfg("plant.model=mujoco", "robot.com_height=0.04", "robot.mass=2.5")
+    model = mujoco.MjModel.from_xml_string(model_xml(config))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    assert model.body_subtreemass[1] == pytest.approx(2.5, rel=1e-9)
+    com = data.subtree_com[1]
+    assert np.allclose(com, [0.0, 0.0, 0.04], atol=1e-9)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    # the yaw dof of the free joint with the wheels locked: the robot's J
+    assert full[5, 5] == pytest.approx(config.robot.inertia, rel=1e-9)
+    axle = int(model.jnt_dofadr[model.joint("axle0").id])
+    m = config.motor
+    assert full[axle, axle] == pytest.approx(
+        config.robot.wheel_inertia + m.gear_ratio**2 * m.rotor_inertia, rel=1e-9)
+
+
+def test_same_config_and_seed_give_the_same_trace_to_the_bit():
+    over = ["plant.model=mujoco", "plant.camera_noise_pos=0.002", "plant.seed=7",
+            "step.duration=0.6"]
+    a, b = simulate(_cfg(*over)), simulate(_cfg(*over))
+    assert np.array_equal(a.pose, b.pose)
+    assert np.array_equal(a.u, b.u)
+    assert np.array_equal(a.traction.load, b.traction.load)
+    c = simulate(_cfg(*over[:-2], "plant.seed=8", "step.duration=0.6"))
+    assert not np.array_equal(a.pose, c.pose)
+
+
+def test_the_model_is_generated_from_the_config_alone():
+    xml = model_xml(_cfg("plant.model=mujoco", "robot.rollers=12"))
+    assert "<include" not in xml and "file=" not in xml
+    assert xml.count('type="cylinder"') == 3 * 12 + 1  # rollers and the chassis plate
+
+
+def test_roller_ripple_is_refused_on_the_contact_plant():
+    with pytest.raises(ConfigError, match="roller_ripple"):
+        _cfg("plant.model=mujoco", "plant.roller_ripple=on")
