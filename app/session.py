@@ -541,6 +541,8 @@ class TuningSession:
         spec: PathSpec | None = rest[0] if rest else None
         if spec is None:
             check_budget(config)  # refused here, with its message, before any job starts
+            if config.plant.model == "mujoco":
+                return self._contact_view(seq, config)
             if self.offload is not None and integration_steps(config) > IN_THREAD_STEPS:
                 return View(config=config, seq=seq,
                             result=self.offload.run(simulate_job, config, ticket=seq))
@@ -549,6 +551,21 @@ class TuningSession:
         run = track(config, path)
         return PathView(config=config, track=run, path_name=path.name,
                         xy=xy_image(run.reference, run.pose), seq=seq)
+
+    def _contact_view(self, seq: int, config: Config) -> View:
+        """The contact plant's run (plant.model=mujoco), off the worker's thread in a
+        job process when the session has one; the exact plant's trace of the same
+        settings is drawn first, marked as standing in, so the page stays live."""
+        stand_in = replace(config, plant=replace(config.plant, model="exact"))
+        preview = View(config=stand_in, result=simulate(stand_in), seq=seq)
+        with self.page():
+            if seq > self._shown_seq and not self.path.path_mode and not self.closed:
+                self._render(preview, rerun_side=False)
+                self.status.content = status_line(preview.result, None, pending=True)
+        if self.offload is None:
+            return View(config=config, result=simulate(config), seq=seq)
+        return View(config=config, seq=seq,
+                    result=self.offload.run(simulate_job, config, ticket=seq))
 
     def _deliver(self, request, view: View | PathView) -> None:
         with self.page():

@@ -428,9 +428,10 @@ class ContactPlant:
             body = int(m.geom_bodyid[con.geom2 if self._owner[con.geom2] >= 0 else con.geom1])
             mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_BODY, body, vel6, 0)
             # velocity of the roller's material point at the contact, in the world
-            w, v = vel6[:3], vel6[3:]
-            r = con.pos - d.xpos[body]
-            vp = v + np.cross(w, r)
+            wx, wy, wz = float(vel6[0]), float(vel6[1]), float(vel6[2])
+            bx, by, bz = d.xpos[body]
+            rx, ry, rz = con.pos[0] - bx, con.pos[1] - by, con.pos[2] - bz
+            vp = (vel6[3] + wy * rz - wz * ry, vel6[4] + wz * rx - wx * rz)
             tangential[i] += math.hypot(self._force6[1], self._force6[2])
             sliding[i] = max(sliding[i], math.hypot(vp[0], vp[1]))
         # a wheel slips when its contacts together are on the friction cone and slide

@@ -120,6 +120,11 @@ def _run(plant, controller, camera: Any, samples: int, open_loop_u=None):
 MAX_INTEGRATION_STEPS = 100_000
 
 
+#: Most MuJoCo steps one run of the contact plant may take (plant.model=mujoco): each
+#: costs about as much as 50 RK4 steps; 30 s of simulated time at the 1 ms timestep.
+MAX_CONTACT_STEPS = 30_000
+
+
 def integration_steps(config: Config, model: str | None = None) -> int:
     """How many integration steps one simulation of ``config`` takes on ``model``."""
     model = model or config.plant.model
@@ -135,7 +140,8 @@ def check_budget(config: Config, model: str | None = None) -> None:
     """Refuse, naming the settings, a simulation over :data:`MAX_INTEGRATION_STEPS`."""
     model = model or config.plant.model
     steps = integration_steps(config, model)
-    if steps <= MAX_INTEGRATION_STEPS:
+    budget = MAX_CONTACT_STEPS if model == "mujoco" else MAX_INTEGRATION_STEPS
+    if steps <= budget:
         return
     c, p = config.controller, config.plant
     if model == "pymunk":
@@ -148,7 +154,7 @@ def check_budget(config: Config, model: str | None = None) -> None:
                + (" and plant.roller_ripple" if p.roller_ripple else ""))
     raise BudgetError(
         f"this simulation needs {steps:,} integration steps, over the budget of "
-        f"{MAX_INTEGRATION_STEPS:,}: step.duration = {config.step.duration:g} s at "
+        f"{budget:,}: step.duration = {config.step.duration:g} s at "
         f"controller.rate_hz = {c.rate_hz:g} Hz is {config.samples:,} periods, times "
         f"{per}; lower one of them")
 

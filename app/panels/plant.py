@@ -24,7 +24,9 @@ class PlantPanel:
             self.model = gui.add_dropdown("Model", MODELS, initial_value="pymunk",
                                           hint="pymunk: physics engine; exact: first-"
                                           "principles ODE; paper: eq. (23) with the isotropic "
-                                          "damping of a symmetric robot")
+                                          "damping of a symmetric robot; mujoco: the contact "
+                                          "plant, rollers as bodies on a floor with friction μ "
+                                          "(slower: the exact trace shows until it lands)")
             self.substeps = inputs.slider(gui, "pymunk substeps", "plant.substeps", 20, "",
                                           "pymunk substeps")
             self.noise = inputs.slider(gui, "Camera noise [mm]", "plant.camera_noise_pos", 0.0,

@@ -150,14 +150,22 @@ MODEL_NOTES = {
     "exact": " · plant: exact first-principles model",
     "paper": " · plant: the paper's eq. (23) (symmetric damping: not exact for an "
              "asymmetric layout)",
+    "mujoco": " · plant: MuJoCo contact plant (rollers as bodies on the floor)",
 }
+#: What the status says while the contact plant runs and the exact trace stands in.
+PENDING_NOTE = (" · plant: exact, shown while the MuJoCo contact plant runs (its trace "
+                "replaces this one when it lands)")
 
 
-def status_line(result: SimResult | None, error: str | None = None) -> str:
+def status_line(result: SimResult | None, error: str | None = None,
+                pending: bool = False) -> str:
     """Stable / unstable with the plant in use; while the settings are invalid, says
-    so instead (the plots keep the last valid settings)."""
+    so instead (the plots keep the last valid settings). ``pending``: ``result`` is the
+    exact plant's, standing in while the contact plant runs."""
     parts = [_STYLE]
     model_note = MODEL_NOTES.get(result.config.plant.model, "") if result is not None else ""
+    if pending:
+        model_note = PENDING_NOTE
     if error:
         parts.append('<div class="ot-status ot-err" id="ot-status" data-stable="invalid">'
                      "● settings invalid: nothing simulated</div>")
