@@ -672,7 +672,7 @@ class TuningSession:
             _update_plot(self.tune_plot, axis_plot(result, axis, ref, specs, ghosts))
             _update_plot(self.voltage_plot, voltage_plot(result))
             _update_plot(self.runout_plot, runout_plot(result.config.robot))
-            self.runout_note.content = runout_text(result.config)
+            self.runout_note.content = runout_text(result.config, result.traction)
             self.robot.show_floor(result.config)
             self.scene.show(result, ref)
             if rerun_side:

@@ -444,7 +444,8 @@ class ContactPlant:
             dx, dy = self._dirs[i]
             ux, uy = c * dx - s * dy, s * dx + c * dy
             contact.append(float(vel6[3] * ux + vel6[4] * uy))
-        return rim, contact, force, load, slip, self.hub_heights(), touching
+        return rim, contact, force, load, slip, self.hub_heights(), touching, \
+            self.wheel_angles()
 
     def record(self, U: list[float]) -> None:
         """Keep this sample's wheel state (its slip flag covers the period after it)."""
@@ -467,19 +468,22 @@ class ContactPlant:
         tip_t, tip_i = self.tip if self.tip is not None else (None, None)
         return ContactTrace(wheel_speed=arr(0), contact_speed=arr(1), force=arr(2),
                             load=arr(3), slip=arr(4, bool), slip_time=st, tip_time=tip_t,
-                            tip_wheel=tip_i, hub_height=arr(5), touching=arr(6, bool))
+                            tip_wheel=tip_i, hub_height=arr(5), touching=arr(6, bool),
+                            wheel_angle=arr(7))
 
 
 @dataclass(frozen=True)
 class ContactTrace(TractionTrace):
     """A :class:`sim.traction.TractionTrace` measured in the contact simulation, plus
     hub_height: (K+1, N) each axle's height above the floor [m]; touching: (K+1, N)
-    some roller of wheel i touches the floor (False: the wheel has lifted off).
+    some roller of wheel i touches the floor (False: the wheel has lifted off);
+    wheel_angle: (K+1, N) each wheel's rotation [rad] (0: a roller's middle down).
     The slip flag: some roller's contact point slid faster than :data:`SLIP_SPEED`
     at a control sample in [t_k, t_k+1]."""
 
     hub_height: np.ndarray = None  # type: ignore[assignment]
     touching: np.ndarray = None  # type: ignore[assignment]
+    wheel_angle: np.ndarray = None  # type: ignore[assignment]
 
     def lift_intervals(self, t: np.ndarray) -> list[list[tuple[float, float]]]:
         """Per wheel, the sample intervals in which it was off the floor [s]."""

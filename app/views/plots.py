@@ -209,6 +209,16 @@ def voltage_plot(result: SimResult) -> PlotData:
                 points=uplot.Series_Points(show=True, size=7, fill=color, stroke=color,
                                            filter=idx)))
             data.append(result.u[:, i])
+    touching = getattr(result.traction, "touching", None)  # the contact plant's trace
+    if touching is not None:
+        for i in range(n):
+            idx = tuple(int(k) for k in np.nonzero(~touching[:, i])[0])
+            color = WHEEL_COLORS[i % 6]
+            series.append(uplot.Series(
+                label=f"wheel {i + 1} lifts off", stroke=color, width=0, show=bool(idx),
+                points=uplot.Series_Points(show=True, size=9, fill="#ffffff", stroke=color,
+                                           width=2, filter=idx)))
+            data.append(result.u[:, i])
     return PlotData(tuple(data), tuple(series))
 
 

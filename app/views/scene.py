@@ -60,6 +60,7 @@ class RobotScene:
         self._track_path = None
         self._geometry: tuple | None = None
         self._robot_nodes: list = []
+        self._spokes: list = []
         self._on_target = on_target
         self._dragging = False
 
@@ -100,17 +101,25 @@ class RobotScene:
             colors=(220, 30, 30), thickness=4.0, thickness_units="screen"))
         P = wheel_positions(robot.wheel_angles_deg, robot.L)
         D = drive_directions(robot.wheel_angles_deg)
+        spokes: list = []
         for i, (p, d) in enumerate(zip(P, D, strict=True)):
             a = math.radians(robot.wheel_angles_deg[i])
             color = WHEEL_COLORS[i % len(WHEEL_COLORS)]
             nodes.append(s.add_box(f"/robot/wheel{i}", dimensions=(0.016, 2 * R, 2 * R),
                                    color=color, position=(p[0], p[1], R), wxyz=yaw_quat(a)))
+            # a spoke on the wheel's outer face: it turns with the wheel where the plant
+            # reports the wheels' rotation (the contact plant)
+            spokes.append(s.add_line_segments(
+                f"/robot/wheel{i}/spoke", points=np.array([[[0.009, 0.0, 0.0],
+                                                            [0.009, 0.0, -R]]]),
+                colors=(20, 20, 20), thickness=3.0, thickness_units="screen"))
             tip = p + 0.06 * d
             nodes.append(s.add_line_segments(
                 f"/robot/drive{i}", points=np.array([[[p[0], p[1], 2 * R + 0.005],
                                                       [tip[0], tip[1], 2 * R + 0.005]]]),
                 colors=color, thickness=3.0, thickness_units="screen"))
-        self._robot_nodes = nodes
+        self._robot_nodes = nodes + spokes
+        self._spokes = spokes
 
     def _lines(self, xy: np.ndarray, z: float) -> np.ndarray:
         pts = np.column_stack([xy, np.full(len(xy), z)])
@@ -197,6 +206,14 @@ class RobotScene:
         if math.isfinite(x) and math.isfinite(y) and math.isfinite(th):
             self.robot.position = (x, y, 0.0)
             self.robot.wxyz = yaw_quat(th)
+        angles = getattr(getattr(result, "traction", None), "wheel_angle", None)
+        if angles is not None and len(angles):
+            row = angles[min(k, len(angles) - 1)]
+            for spoke, phi in zip(self._spokes, row, strict=False):
+                # the wheel's hinge is its -x axis (sim.contact): turn the spoke by -phi
+                # about x
+                half = -0.5 * float(phi)
+                spoke.wxyz = (math.cos(half), math.sin(half), 0.0, 0.0)
 
     def _play_loop(self) -> None:
         """Play each new result back; runs until :meth:`close` (the session's end),
