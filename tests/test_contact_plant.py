@@ -192,3 +192,24 @@ def test_the_model_is_generated_from_the_config_alone():
 def test_roller_ripple_is_refused_on_the_contact_plant():
     with pytest.raises(ConfigError, match="roller_ripple"):
         _cfg("plant.model=mujoco", "plant.roller_ripple=on")
+
+
+def test_the_batch_commands_keep_exact_and_say_so(capsys):
+    from app.cli import main
+
+    code = main(["robust", "--set", "plant.model=mujoco", "--vary", "motor.u_max=10.8:12.6",
+                 "--samples", "0", "--executor", "serial", "--set", "step.duration=0.5"])
+    out, err = capsys.readouterr()
+    assert code == 0
+    assert err.count("\n") == 1 and "robust runs batches on the exact plant" in err
+    assert "of the exact model" in out
+
+
+def test_simulate_runs_the_contact_plant_from_the_cli(capsys):
+    from app.cli import main
+
+    code = main(["simulate", "--set", "plant.model=mujoco", "--set", "step.duration=0.4"])
+    out, _ = capsys.readouterr()
+    assert code == 0
+    assert "closed loop, plant mujoco" in out
+    assert "contact plant mu 0.6: slip:" in out
