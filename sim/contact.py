@@ -268,7 +268,19 @@ def check_contact(config: Config) -> None:
 def model_xml(config: Config, settings: ContactSettings = SETTINGS) -> str:
     """The MJCF text of ``config``'s robot on its floor (generated, never read)."""
     check_contact(config)
-    return _cached_xml(config, settings)
+    return _cached_xml(_model_key(config), settings)
+
+
+def _model_key(config: Config) -> Config:
+    """``config`` with only what the model depends on (robot, motor, floor friction,
+    control period); gains, step and camera changes reuse a built model."""
+    from dataclasses import replace
+
+    from .config import ControllerConfig, PlantConfig, StepConfig
+
+    return replace(config, step=StepConfig(),
+                   controller=ControllerConfig(rate_hz=config.controller.rate_hz),
+                   plant=PlantConfig(model="mujoco", friction_mu=config.plant.friction_mu))
 
 
 @lru_cache(maxsize=16)
@@ -328,7 +340,7 @@ class ContactPlant:
         check_contact(config)
         self.config = config
         self.n = config.robot.n_wheels
-        self.model, q0 = _settled(config, settings)
+        self.model, q0 = _settled(_model_key(config), settings)
         self.data = mujoco.MjData(self.model)
         x0, y0, th0 = config.step.start if start is None else start
         q = q0.copy()
