@@ -51,14 +51,17 @@ def main() -> None:
         ref = runout_numeric(30.0, n, 2.0)
         print(f"hub height, {n} rollers: {prof.runout_mm * 1e3:.2f} µm peak-to-peak, "
               f"runout_numeric {ref * 1e3:.2f} µm ({(prof.runout_mm - ref) * 1e3:+.2f} µm)")
-    base = ["plant.friction_mu=0.4", "controller.rate_hz=200"]
     pat = [1.0, -0.5, -0.5]
-    tc = cfg(*base, "plant.model=exact", "plant.traction=on")
-    w0, u0 = first_slip(TractionPlant(tc), tc, pat)
-    mc = cfg(*base, "plant.model=mujoco")
-    w1, u1 = first_slip(ContactPlant(mc), mc, pat)
-    print(f"slip onset, ramp 12 V/s x (1, -0.5, -0.5), mu 0.4: traction wheel {w0} at "
-          f"{u0:.2f} V, contact wheel {w1} at {u1:.2f} V ({100 * (u1 / u0 - 1):+.1f} %)")
+    for label, geometry in (("60 rollers", SMOOTH[:2]), ("22 rollers", [])):
+        for mu in (0.3, 0.4):
+            base = [*geometry, f"plant.friction_mu={mu}", "controller.rate_hz=200"]
+            tc = cfg(*base, "plant.model=exact", "plant.traction=on")
+            w0, u0 = first_slip(TractionPlant(tc), tc, pat)
+            mc = cfg(*base, "plant.model=mujoco")
+            w1, u1 = first_slip(ContactPlant(mc), mc, pat)
+            print(f"slip onset, ramp 12 V/s x (1, -0.5, -0.5), {label}, mu {mu:g}: traction "
+                  f"wheel {w0} at {u0:.2f} V, contact wheel {w1} at {u1:.2f} V "
+                  f"({100 * (u1 / u0 - 1):+.1f} %)")
     rest = cfg("plant.model=mujoco")
     p = ContactPlant(rest)
     for _ in range(rest.samples):

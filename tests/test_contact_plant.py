@@ -102,15 +102,16 @@ def _first_slip(plant, config: Config, pattern: list[float], rate: float = 12.0)
 
 def test_slip_onset_matches_the_traction_plant():
     """The lightly loaded front wheel slips first on a ramp that drives it hardest,
-    at the voltage the traction plant gives (within 15 %)."""
-    base = ["plant.friction_mu=0.4", "controller.rate_hz=200"]
+    at the voltage the traction plant gives within 10 % (many rollers, mu 0.3; the
+    spread over other floors and roller counts is in docs/physics.md)."""
+    base = [*SMOOTH, "plant.friction_mu=0.3", "controller.rate_hz=200"]
     pattern = [1.0, -0.5, -0.5]
     ref_cfg = _cfg(*base, "plant.model=exact", "plant.traction=on")
     wheel_ref, u_ref = _first_slip(TractionPlant(ref_cfg), ref_cfg, pattern)
     cfg = _cfg(*base, "plant.model=mujoco")
     wheel, u = _first_slip(ContactPlant(cfg), cfg, pattern)
     assert wheel == wheel_ref == 0
-    assert abs(u - u_ref) < 0.15 * u_ref
+    assert abs(u - u_ref) < 0.10 * u_ref
 
 
 @pytest.fixture(scope="module")
