@@ -120,9 +120,18 @@ def _run(plant, controller, camera: Any, samples: int, open_loop_u=None):
 MAX_INTEGRATION_STEPS = 100_000
 
 
+#: Most MuJoCo steps one run of the contact plant may take (plant.model=mujoco): each
+#: costs about as much as 50 RK4 steps; 30 s of simulated time at the 1 ms timestep.
+MAX_CONTACT_STEPS = 30_000
+
+
 def integration_steps(config: Config, model: str | None = None) -> int:
     """How many integration steps one simulation of ``config`` takes on ``model``."""
     model = model or config.plant.model
+    if model == "mujoco":
+        from .contact import contact_steps
+
+        return config.samples * contact_steps(config)
     per_period = config.plant.substeps if model == "pymunk" else rk4_steps(config)
     return config.samples * per_period
 
@@ -131,18 +140,21 @@ def check_budget(config: Config, model: str | None = None) -> None:
     """Refuse, naming the settings, a simulation over :data:`MAX_INTEGRATION_STEPS`."""
     model = model or config.plant.model
     steps = integration_steps(config, model)
-    if steps <= MAX_INTEGRATION_STEPS:
+    budget = MAX_CONTACT_STEPS if model == "mujoco" else MAX_INTEGRATION_STEPS
+    if steps <= budget:
         return
     c, p = config.controller, config.plant
     if model == "pymunk":
         per = f"plant.substeps = {p.substeps}"
+    elif model == "mujoco":
+        per = "the contact plant's MuJoCo steps per period"
     else:
         per = (f"{rk4_steps(config)} RK4 steps per period, set by robot.mass = "
                f"{config.robot.mass:g} kg, robot.inertia = {config.robot.inertia:g} kg m^2"
                + (" and plant.roller_ripple" if p.roller_ripple else ""))
     raise BudgetError(
         f"this simulation needs {steps:,} integration steps, over the budget of "
-        f"{MAX_INTEGRATION_STEPS:,}: step.duration = {config.step.duration:g} s at "
+        f"{budget:,}: step.duration = {config.step.duration:g} s at "
         f"controller.rate_hz = {c.rate_hz:g} Hz is {config.samples:,} periods, times "
         f"{per}; lower one of them")
 
@@ -172,7 +184,7 @@ def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> S
     controller = PDController(config) if u0 is None else None
     poses, vels, meas, us = _run(plant, controller, Camera(config, n), n, u0)
     trace = None
-    if config.plant.traction:
+    if config.plant.traction or config.plant.model == "mujoco":
         plant.record(us[-1])
         trace = plant.trace()
     pose = np.array(poses)
