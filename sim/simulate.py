@@ -147,11 +147,15 @@ def check_budget(config: Config, model: str | None = None) -> None:
         f"{per}; lower one of them")
 
 
-def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> SimResult:
+def simulate(config: Config, open_loop_voltages: list[float] | None = None,
+             controller: Any = None) -> SimResult:
     """The step response of ``config`` on its plant (``config.plant.model``).
 
     With ``open_loop_voltages`` (one per wheel) the voltages are held for the whole
-    ``step.duration`` and no controller runs.
+    ``step.duration`` and no controller runs. ``controller`` runs in place of
+    ``PDController(config)``: any object whose ``step(z)`` turns the camera's
+    measurement z = (x, y, θ) into the N wheel voltages (the exported C step in
+    ``tests/test_c_controller.py``).
     """
     check_budget(config)
     n = config.samples + 1
@@ -169,7 +173,10 @@ def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> S
             if not math.isfinite(v) or abs(v) > config.motor.u_max:
                 raise ConfigError(f"open-loop voltage {v:g} V is outside ±u_max = "
                                   f"{config.motor.u_max:g} V")
-    controller = PDController(config) if u0 is None else None
+    if u0 is not None:
+        controller = None
+    elif controller is None:
+        controller = PDController(config)
     poses, vels, meas, us = _run(plant, controller, Camera(config, n), n, u0)
     trace = None
     if config.plant.traction:

@@ -67,15 +67,19 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
     from sim.export import export
     from sim.library import atomic_write
 
+    if args.c_type is not None and args.format != "c-controller":
+        raise OmnitunerError("--c-type needs --format c-controller")
     doc = common.library(args).read(args.name)
-    name = doc.get("name") or args.name
+    from pathlib import Path
+
+    name = doc.get("name") or Path(args.name).stem  # a name, never the file's path
+    if args.format == "c-controller":
+        return _export_c_controller(args, doc, name)
     text = export(doc["config"], name, args.format, doc.get("note", ""),
                   doc.get("metrics"), node=args.node)
     if args.output in (None, "-"):
         sys.stdout.write(text)
         return 0
-    from pathlib import Path
-
     out = Path(args.output)
     try:
         atomic_write(out.parent if str(out.parent) else Path("."), out.name, text,
@@ -83,6 +87,31 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise OmnitunerError(f"cannot write {out}: {exc.strerror or exc}") from None
     print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def _export_c_controller(args: argparse.Namespace, doc: dict[str, Any], name: str) -> int:
+    """``omnituner_pd.h`` and ``omnituner_pd.c`` into the folder ``-o`` (default ``.``);
+    both texts are made before either file is written."""
+    from pathlib import Path
+
+    from sim.export import export_c_controller
+    from sim.library import atomic_write
+
+    files = export_c_controller(doc["config"], name, args.c_type or "double")
+    if args.output == "-":
+        raise OmnitunerError("--format c-controller writes two files: -o takes a folder")
+    folder = Path(args.output or ".")
+    if folder.exists() and not folder.is_dir():
+        raise OmnitunerError(f"{folder} is not a folder (--format c-controller writes "
+                             "omnituner_pd.h and omnituner_pd.c into a folder)")
+    try:
+        for filename, text in files.items():
+            atomic_write(folder, filename, text)
+    except OSError as exc:
+        raise OmnitunerError(f"cannot write into {folder}: {exc.strerror or exc}") from None
+    for filename in files:
+        print(f"wrote {folder / filename}", file=sys.stderr)
     return 0
 
 
@@ -101,10 +130,16 @@ def register(sub) -> None:
     q = psub.add_parser("validate", help="check a preset file")
     q.add_argument("file")
     q.set_defaults(func=cmd_preset_validate)
-    q = psub.add_parser("export", help="export as JSON, ROS 2 YAML or a C header")
+    q = psub.add_parser("export", help="export as JSON, ROS 2 YAML, a C header or the "
+                        "controller step in C")
     q.add_argument("name", metavar="NAME_OR_FILE")
-    q.add_argument("--format", required=True, choices=("json", "yaml", "c"))
-    q.add_argument("-o", "--output", default=None, help="file to write (default stdout)")
+    q.add_argument("--format", required=True, choices=("json", "yaml", "c", "c-controller"),
+                   help="c: the constants as a C header; c-controller: the controller step "
+                   "as C99, omnituner_pd.h and omnituner_pd.c")
+    q.add_argument("--c-type", default=None, choices=("double", "float"),
+                   help="omnituner_real of --format c-controller (default double)")
+    q.add_argument("-o", "--output", default=None, help="file to write (default stdout); "
+                   "with c-controller the folder of the two files (default .)")
     q.add_argument("--node", default="omnituner_controller",
                    help="ROS 2 node name for --format yaml")
     common.add_presets_arg(q)
