@@ -54,7 +54,7 @@ def _compiler() -> str:
     cc = shutil.which(os.environ.get("CC", "gcc"))
     if cc is None:
         reason = "no C compiler (gcc) on this machine: the C controller is not compiled"
-        if os.environ.get("CI") == "true":
+        if os.environ.get("CI"):  # as tests/browser/conftest.py: CI=true must not skip
             pytest.fail(reason + " (under CI=true, .ci/run installs Debian's gcc)")
         pytest.skip(reason + "; .ci/run installs Debian's gcc")
     return cc
@@ -72,6 +72,18 @@ def _config(n_wheels: int, mapping: str, derivative: str, latency: int = 0):
     ])
 
 
+def compile_step(cc: str, folder: Path, config, c_type: str) -> ctypes.CDLL:
+    """Export ``config``'s C controller into ``folder``, compile it with CFLAGS into a
+    shared library and load it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in export_c_controller(config, "sil", c_type).items():
+        (folder / name).write_text(text)
+    lib = folder / "libomnituner_pd.so"
+    subprocess.run([cc, *CFLAGS, "-shared", "-fPIC", str(folder / "omnituner_pd.c"),
+                    "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
+    return ctypes.CDLL(str(lib))
+
+
 @pytest.fixture(scope="module")
 def build(tmp_path_factory):
     """``build(config, c_type)`` -> the loaded library; each variant compiled once."""
@@ -83,15 +95,7 @@ def build(tmp_path_factory):
         c = config.controller
         key = (config.robot.wheel_angles_deg, c.mapping, c.derivative, c_type)
         if key not in cache:
-            where = folder / f"v{len(cache)}"
-            where.mkdir()
-            for name, text in export_c_controller(config, "sil", c_type).items():
-                (where / name).write_text(text)
-            lib = where / "libomnituner_pd.so"
-            subprocess.run([cc, *CFLAGS, "-shared", "-fPIC", str(where / "omnituner_pd.c"),
-                            "-o", str(lib), "-lm"], check=True, capture_output=True,
-                           text=True)
-            cache[key] = ctypes.CDLL(str(lib))
+            cache[key] = compile_step(cc, folder / f"v{len(cache)}", config, c_type)
         return cache[key]
 
     return make
@@ -284,3 +288,29 @@ def test_c_type_needs_the_c_controller_format(capsys):
     code, _, err = _cli(capsys, "preset", "export", "robopersia-2005", "--format", "c",
                         "--c-type", "float")
     assert code == 2 and err == "omnituner: error: --c-type needs --format c-controller\n"
+
+
+def test_no_compiler_skips_outside_ci_and_fails_under_it(monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler-omnituner")
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="no C compiler"):
+        _compiler()
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="under CI=true"):
+        _compiler()
+
+
+if __name__ == "__main__":  # the worst gaps over the matrix (docs/physics.md quotes them)
+    import tempfile
+
+    cc = shutil.which("gcc") or "gcc"
+    with tempfile.TemporaryDirectory() as tmp:
+        for c_type in ("double", "float"):
+            worst = 0.0
+            for i, case in enumerate(CASES):
+                config = _config(*case)
+                lib = compile_step(cc, Path(tmp) / f"{c_type}{i}", config, c_type)
+                python = simulate(config, controller=PythonStep(config))
+                c_run = simulate(config, controller=CStep(lib, config, c_type))
+                worst = max(worst, float(np.abs(c_run.pose - python.pose).max()))
+            print(f"{c_type}: worst |C - Python| over {len(CASES)} runs {worst:.2g}")

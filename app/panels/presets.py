@@ -1,4 +1,5 @@
-"""The Presets folder: load, save, compare, download (JSON, ROS 2 YAML, C header), upload."""
+"""The Presets folder: load, save, compare, download (JSON, ROS 2 YAML, C header, the
+controller step as C), upload."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from collections.abc import Callable
 import viser
 
 from sim.errors import OmnitunerError
-from sim.export import export, filename
+from sim.export import export, export_c_controller, filename
 from sim.library import PresetLibrary
 from sim.presets import parse_preset_text
 
@@ -39,6 +40,8 @@ class PresetsPanel:
             self.confirm = gui.add_button_group("Replace the saved preset?",
                                                 ("Overwrite", "Cancel"), visible=False)
             self.download = gui.add_button_group("Download", ("JSON", "ROS 2 YAML", "C header"))
+            # omnituner_pd.h and omnituner_pd.c, omnituner_real double or float
+            self.c_controller = gui.add_button_group("C controller", ("double", "float"))
             self.upload = gui.add_upload_button("Upload preset (.json)",
                                                 mime_type="application/json",
                                                 icon=viser.Icon.UPLOAD)
@@ -48,6 +51,7 @@ class PresetsPanel:
         self.confirm.on_click(lambda e: self._confirmed(e.target.value))
         self._pending: str | None = None  # the name a save waits to overwrite
         self.download.on_click(lambda e: self._download(e.target.value))
+        self.c_controller.on_click(lambda e: self._download_c_controller(e.target.value))
         self.upload.on_upload(lambda _e: self._uploaded())
 
     # -- messages ----------------------------------------------------------------------
@@ -131,6 +135,18 @@ class PresetsPanel:
             return
         self._send(filename(name, fmt), text.encode("utf-8"))  # saved at once
         self.say(f"Sent {filename(name, fmt)}.")
+
+    def _download_c_controller(self, c_type: str) -> None:
+        """The controller step as C: two downloads, made before either is sent."""
+        name = str(self.name.value).strip() or "preset"
+        try:
+            files = export_c_controller(self._config(), name, c_type)
+        except OmnitunerError as exc:
+            self.say(f"cannot export: {exc}", error=True)
+            return
+        for fname, text in files.items():
+            self._send(fname, text.encode("utf-8"))
+        self.say(f"Sent {' and '.join(files)} ({c_type}).")
 
     def _uploaded(self) -> None:
         f = self.upload.value

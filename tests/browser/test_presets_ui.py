@@ -104,3 +104,25 @@ def test_download_exports(page, button, suffix, needle):
     d = info.value
     assert d.suggested_filename.endswith(suffix)
     assert needle in Path(d.path()).read_text()
+
+
+def test_download_the_c_controller(page, tmp_path):
+    """Two downloads, omnituner_pd.h and omnituner_pd.c, byte for byte the CLI's export
+    of the page's settings (the built-in preset) under the Save-as name."""
+    import time
+
+    from sim.export import export_c_controller
+
+    open_presets(page)
+    downloads = []
+    page.on("download", downloads.append)
+    page.get_by_role("button", name="float", exact=True).click()
+    deadline = time.monotonic() + 15
+    while len(downloads) < 2 and time.monotonic() < deadline:
+        page.wait_for_timeout(100)
+    page.get_by_text("Sent omnituner_pd.h and omnituner_pd.c (float).").wait_for(
+        timeout=15_000)
+    got = {d.suggested_filename: Path(d.path()).read_text() for d in downloads}
+    name = row(page, "Save as").locator("input").first.input_value()
+    assert got == export_c_controller(load_preset("robopersia-2005"), name, "float")
+    assert "typedef float omnituner_real;" in got["omnituner_pd.h"]
