@@ -176,6 +176,37 @@ def test_the_c_step_runs_the_python_trace(build, capfd, n, mapping, derivative, 
         assert gap.max() > 1e-12
 
 
+MISTAKES = {  # what a hand-written step gets wrong, as edits of the generated C
+    "heading error not wrapped": ("et = wrap(target[2] - pose[2]);",
+                                  "et = target[2] - pose[2];"),
+    "limiter per axis": ("fx = fx * scale;\n    fy = fy * scale;",
+                         "(void)scale;\n"
+                         "    fx = clip(fx, -POSITION_LIMIT, POSITION_LIMIT);\n"
+                         "    fy = clip(fy, -POSITION_LIMIT, POSITION_LIMIT);"),
+    "body frame sign": ("fby = -sn * fx + c * fy;", "fby = sn * fx + c * fy;"),
+    "no u_max clip": ("u[i] = clip(u[i], -U_MAX, U_MAX);",
+                      "u[i] = clip(u[i], -2 * U_MAX, 2 * U_MAX);"),
+}
+
+
+@pytest.mark.parametrize("mistake", MISTAKES)
+def test_the_loop_catches_a_hand_written_steps_mistakes(tmp_path, mistake):
+    """The comparison above is not blind: each classic mistake moves the trace > 1 cm."""
+    cc = _compiler()
+    config = _config(3, "compensated", "error", 2)
+    old, new = MISTAKES[mistake]
+    compile_step(cc, tmp_path, config, "double")  # writes the files
+    source = (tmp_path / "omnituner_pd.c").read_text()
+    assert source.count(old) == 1
+    (tmp_path / "omnituner_pd.c").write_text(source.replace(old, new))
+    lib = tmp_path / "wrong.so"
+    subprocess.run([cc, *CFLAGS, "-shared", "-fPIC", str(tmp_path / "omnituner_pd.c"),
+                    "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
+    python = simulate(config, controller=PythonStep(config))
+    wrong = simulate(config, controller=CStep(ctypes.CDLL(str(lib)), config, "double"))
+    assert np.abs(wrong.pose - python.pose).max() > 0.01
+
+
 def test_every_mapping_and_derivative_setting_gives_its_own_trace():
     """The cases above differ from one another: an equal trace is not a trivial one."""
     runs = [simulate(_config(3, m, d), controller=PythonStep(_config(3, m, d))).pose
