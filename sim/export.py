@@ -4,6 +4,10 @@ The ROS 2 file is ``<node>: ros__parameters: ...`` with flat arrays (ROS paramet
 hold no nested lists); the C header holds the gains, limits, control period, wheel
 angles and the decoupling matrix B⁺ as ``static const float`` with a comment giving
 each one's meaning and unit, and compiles as C99 with ``-Wall -Werror``.
+
+``c-controller`` (:func:`export_c_controller`) is the controller itself: the step of
+:class:`sim.controller.PDController` for the preset as two C99 files,
+``omnituner_pd.h`` and ``omnituner_pd.c`` (eqs. 28-32), in double or float.
 """
 
 from __future__ import annotations

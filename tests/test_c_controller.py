@@ -128,15 +128,22 @@ class CStep(_Switching):
 
     def __init__(self, lib: ctypes.CDLL, config, c_type: str) -> None:
         real = ctypes.c_double if c_type == "double" else ctypes.c_float
+
+        class State(ctypes.Structure):  # struct omnituner_pd_state, as the header has it
+            _fields_ = [("started", ctypes.c_int), ("prev", real * 3),
+                        ("prev_pose", real * 3)]
+
         self.n = config.robot.n_wheels
         self.vec3, self.vecn = real * 3, real * self.n
-        self.state = ctypes.create_string_buffer(64)  # > sizeof(omnituner_pd_state)
+        self.state = State()
         self.lib = lib
-        lib.omnituner_pd_init(self.state)
+        lib.omnituner_pd_init(ctypes.byref(self.state))
+        assert self.state.started == 0
 
     def _call(self, z, target) -> list[float]:
         u = self.vecn()
-        self.lib.omnituner_pd_step(self.state, self.vec3(*z), self.vec3(*target), u)
+        self.lib.omnituner_pd_step(ctypes.byref(self.state), self.vec3(*z),
+                                   self.vec3(*target), u)
         return list(u)
 
     def step(self, z):
@@ -313,6 +320,15 @@ def test_a_bad_preset_is_refused_at_export(tmp_path, capsys, path, value, needle
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("omnituner: error:") and needle in err
     assert stdout == "" and not out.exists()  # nothing written
+
+
+def test_the_output_must_be_a_folder(tmp_path, capsys):
+    a_file = tmp_path / "taken"
+    a_file.write_text("mine")
+    code, _, err = _cli(capsys, "preset", "export", "robopersia-2005", "--format",
+                        "c-controller", "-o", str(a_file))
+    assert code == 2 and "is not a folder" in err and err.count("\n") == 1
+    assert a_file.read_text() == "mine"
 
 
 def test_c_type_needs_the_c_controller_format(capsys):
