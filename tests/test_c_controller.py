@@ -214,6 +214,24 @@ def test_the_loop_catches_a_hand_written_steps_mistakes(tmp_path, mistake):
     assert np.abs(wrong.pose - python.pose).max() > 0.01
 
 
+def test_undefined_behaviour_in_the_step_shows_in_the_check(tmp_path, capfd):
+    """The UBSan check above sees a report: a shift by 40 bits planted in the step."""
+    cc = _compiler()
+    config = _config(3, "projection", "measurement")
+    compile_step(cc, tmp_path, config, "double")
+    source = (tmp_path / "omnituner_pd.c").read_text()
+    planted = source.replace("        s->started = 1;\n    }",
+                             "        s->started = 1;\n    }\n"
+                             "    i = 1 << (s->started * 40);\n    (void)i;")
+    assert planted != source
+    (tmp_path / "omnituner_pd.c").write_text(planted)
+    lib = tmp_path / "ub.so"
+    subprocess.run([cc, *CFLAGS, "-shared", "-fPIC", str(tmp_path / "omnituner_pd.c"),
+                    "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
+    simulate(config, controller=CStep(ctypes.CDLL(str(lib)), config, "double"))
+    assert "runtime error: shift exponent 40" in capfd.readouterr().err
+
+
 def test_every_mapping_and_derivative_setting_gives_its_own_trace():
     """The cases above differ from one another: an equal trace is not a trivial one."""
     runs = [simulate(_config(3, m, d), controller=PythonStep(_config(3, m, d))).pose
