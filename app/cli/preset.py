@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 from sim.errors import OmnitunerError
@@ -70,8 +71,6 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
     if args.c_type is not None and args.format != "c-controller":
         raise OmnitunerError("--c-type needs --format c-controller")
     doc = common.library(args).read(args.name)
-    from pathlib import Path
-
     name = doc.get("name") or Path(args.name).stem  # a name, never the file's path
     if args.format == "c-controller":
         return _export_c_controller(args, doc, name)
@@ -93,8 +92,6 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
 def _export_c_controller(args: argparse.Namespace, doc: dict[str, Any], name: str) -> int:
     """``omnituner_pd.h`` and ``omnituner_pd.c`` into the folder ``-o`` (default ``.``);
     both texts are made before either file is written."""
-    from pathlib import Path
-
     from sim.export import export_c_controller
     from sim.library import atomic_write
 
