@@ -35,7 +35,8 @@ SLIPPERY = ("plant.traction=on", "plant.friction_mu=0.4")
 def write(out: str, hidden: tuple[str, ...]) -> None:
     config = load_preset("robopersia-2005", list(hidden))
     result = simulate(config)
-    log = make_log(result.t, result.measured)
+    log = make_log(result.t, result.measured,
+                   target=[config.step.target] * len(result.t))
     comments = [
         "SIMULATED, not a real robot: made by omnituner's own pymunk plant with",
         "  python scripts/make_example_log.py",
@@ -45,7 +46,7 @@ def write(out: str, hidden: tuple[str, ...]) -> None:
     if result.traction is not None:
         comments.append(f"  {result.slip_summary}")
     comments.append("columns: t [s], x [m], y [m], theta [rad]: the camera's poses the "
-                    "controller saw")
+                    "controller saw; target_x, target_y, target_theta: its set point")
     Path(out).write_text(to_csv(log, comments, decimals=6), encoding="utf-8")
     print(f"wrote {out} ({log.samples} rows)")
 

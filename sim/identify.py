@@ -53,7 +53,7 @@ from .controller import PDController
 from .errors import ConfigError, LogError, OmnitunerError
 from .limits import LIMITS
 from .plants import PARAM_KEYS, TRACTION_PARAM_KEYS, member_config
-from .robotlog import RobotLog
+from .robotlog import RobotLog, fit_parts, missing_input
 from .simulate import replay_batch, simulate
 
 LATENCY = "plant.camera_latency"
@@ -112,6 +112,13 @@ FLAT_LOG_STD = 1.0
 #: A log-std beyond this leaves a value undetermined whatever the directions say [-].
 MAX_LOG_STD = 50.0
 AXES = ("x", "y", "theta")
+#: A segment that does not start the log starts in motion; the replay starts at rest,
+#: so the first LEAD_IN of it is replayed but not fitted (the start velocity's effect
+#: decays with the motor's time constant m/β ~ 0.1 s, and the offset it leaves is the
+#: segment's start correction) [s].
+LEAD_IN = 0.5
+#: ... and such a segment's start correction may be this large: position [m], heading [rad].
+SEGMENT_START_BOUND = (0.5, 0.5)
 
 
 @dataclass(frozen=True)
@@ -164,6 +171,9 @@ class IdentifyResult:
     open_loop: bool
     model: str
     simulations: int
+    #: The parts of the log fitted, (from, to) [s of the log as recorded]; notes on them.
+    segments: tuple[tuple[float, float], ...] = ()
+    notes: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``omnituner identify --json``."""
@@ -181,7 +191,8 @@ class IdentifyResult:
                         "rms_initial": dict(self.closed_loop_rms[0]),
                         "rms": dict(self.closed_loop_rms[1])},
                     "model": self.model, "open_loop": self.open_loop,
-                    "simulations": self.simulations},
+                    "simulations": self.simulations,
+                    "segments": [list(s) for s in self.segments], "notes": list(self.notes)},
             "combinations": {k: e.to_dict() for k, e in self.combinations.items()},
             "samples": self.samples,
         }
@@ -214,11 +225,7 @@ def log_config(config: Config, log: RobotLog) -> Config:
         raise LogError(f"{log.source}: {log.voltages.shape[1]} voltage columns but the robot "
                        f"has {config.robot.n_wheels} wheels")
     T = config.controller.period
-    duration = (log.samples - 1) * T
-    step = LIMITS["step.duration"]
-    if duration > step.hi:
-        raise LogError(f"{log.source}: {duration:g} s long; a fit takes at most {step.hi:g} s "
-                       "(cut the log)")
+    duration = min((log.samples - 1) * T, LIMITS["step.duration"].hi)
     x0, y0, th0 = (float(v) for v in log.pose[0])
     target = config.step.target if log.target is None else (
         float(log.target[-1][0]), float(log.target[-1][1]), float(log.target[-1][2]))
@@ -255,21 +262,38 @@ def controller_voltages(log: RobotLog, config: Config) -> np.ndarray:
 class _Problem:
     """Residuals and Jacobian of one log, one batch simulation per parameter vector.
 
-    The parameter vector is ``x = (φ, δx, δy, δθ)``: φ the logarithms of the fitted
-    constants, δ a correction of the start pose. The first row is the start pose
-    but carries the camera's noise; as the plant is the same wherever it starts (its
-    equations hold in the body frame), starting δ away only moves the whole replay
-    rigidly: ``q' = R(δθ)(q - p₀) + p₀ + δ_xy``, ``θ' = θ + δθ``. So δ needs no
-    simulation and its Jacobian is exact.
+    The parameter vector is ``x = (φ, δ₁ … δ_S)``: φ the logarithms of the fitted
+    constants, δᵢ a correction of segment i's start pose (a log split at its gaps has
+    S segments, each replayed from its own first pose; most logs have one). The first
+    row is the start pose but carries the camera's noise; as the plant is the same
+    wherever it starts (its equations hold in the body frame), starting δ away only
+    moves the whole replay rigidly: ``q' = R(δθ)(q - p₀) + p₀ + δ_xy``, ``θ' = θ + δθ``.
+    So δ needs no simulation and its Jacobian is exact. The first ``lead`` rows of a
+    segment that starts in motion are replayed but weigh nothing (:data:`LEAD_IN`).
     """
 
     def __init__(self, config: Config, log: RobotLog, u: np.ndarray,
                  to_params: Callable[[np.ndarray], dict[str, np.ndarray]],
-                 progress: Callable[[float, str], None] | None) -> None:
+                 progress: Callable[[float, str], None] | None,
+                 parts: Sequence[tuple[int, int, int]] | None = None) -> None:
         self.config, self.u = config, u
         self.to_params = to_params
-        self.z = np.asarray(log.pose, dtype=float)
-        self.p0 = self.z[0, :2].copy()
+        parts = list(parts) if parts is not None else [(0, log.samples, 0)]
+        pose = np.asarray(log.pose, dtype=float)
+        self.z = np.concatenate([pose[a:b] for a, b, _ in parts])
+        lengths = [b - a for a, b, _ in parts]
+        self.starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
+        self.lengths = lengths
+        self.segs = len(parts)
+        self.nd = 3 * self.segs
+        self.us = [np.asarray(u[a:b]) for a, b, _ in parts]
+        self.configs = [config if i == 0 and a == 0 else _started(config, pose[a])
+                        for i, (a, _, _) in enumerate(parts)]
+        self.mask = np.ones(len(self.z))
+        for s0, (_, _, lead) in zip(self.starts, parts, strict=True):
+            self.mask[s0:s0 + lead] = 0.0
+        self.fitted_rows = int(self.mask.sum())
+        self.p0 = self.z[self.starts, :2].copy()  # (S, 2)
         self.n = len(self.z)
         self.sigma = np.array(NOISE_GUESS)
         self._cache: tuple[bytes, np.ndarray] | None = None
@@ -280,9 +304,12 @@ class _Problem:
         self.fd_step = TRACTION_FD_STEP if config.plant.traction else FD_STEP
 
     def frames(self, latency: int) -> np.ndarray:
-        """Index of the true sample each camera frame shows, max(0, k - latency)."""
+        """Index of the true sample each camera frame shows, max(0, k - latency) within
+        each segment."""
         if latency not in self._frames:
-            self._frames[latency] = np.maximum(0, np.arange(self.n) - latency)
+            self._frames[latency] = np.concatenate(
+                [s0 + np.maximum(0, np.arange(n) - latency)
+                 for s0, n in zip(self.starts, self.lengths, strict=True)])
         return self._frames[latency]
 
     def poses(self, phi: np.ndarray) -> np.ndarray:
@@ -297,10 +324,9 @@ class _Problem:
                 q = phi.copy()
                 q[j] += sign * self.fd_step
                 members.append(q)
-        if len(phi):
-            pose = replay_batch(self.config, self.u, self.to_params(np.array(members))).pose
-        else:
-            pose = replay_batch(self.config, self.u).pose
+        params = self.to_params(np.array(members)) if len(phi) else None
+        pose = np.concatenate([replay_batch(c, u, params).pose
+                               for c, u in zip(self.configs, self.us, strict=True)], axis=1)
         self.simulations += 1
         if self.progress is not None:
             self.progress(min(0.95, self.simulations / EXPECTED_SIMULATIONS),
@@ -310,12 +336,16 @@ class _Problem:
 
     def moved(self, pose: np.ndarray, delta: np.ndarray) -> np.ndarray:
         """``pose`` (..., K+1, 3) started δ away: the rigid motion of the docstring."""
-        c, s = math.cos(delta[2]), math.sin(delta[2])
-        dx, dy = pose[..., 0] - self.p0[0], pose[..., 1] - self.p0[1]
         out = np.empty_like(pose)
-        out[..., 0] = c * dx - s * dy + self.p0[0] + delta[0]
-        out[..., 1] = s * dx + c * dy + self.p0[1] + delta[1]
-        out[..., 2] = pose[..., 2] + delta[2]
+        for i, (s0, n) in enumerate(zip(self.starts, self.lengths, strict=True)):
+            dl = delta[3 * i:3 * i + 3]
+            p0 = self.p0[i]
+            c, s = math.cos(dl[2]), math.sin(dl[2])
+            seg = pose[..., s0:s0 + n, :]
+            dx, dy = seg[..., 0] - p0[0], seg[..., 1] - p0[1]
+            out[..., s0:s0 + n, 0] = c * dx - s * dy + p0[0] + dl[0]
+            out[..., s0:s0 + n, 1] = s * dx + c * dy + p0[1] + dl[1]
+            out[..., s0:s0 + n, 2] = seg[..., 2] + dl[2]
         return out
 
     def raw(self, pose: np.ndarray, latency: int) -> np.ndarray:
@@ -326,10 +356,11 @@ class _Problem:
 
     def weighted(self, d: np.ndarray) -> np.ndarray:
         s = np.array([self.sigma[0], self.sigma[0], self.sigma[1]])
-        return (d / s).reshape(*d.shape[:-2], -1)
+        return (d * self.mask[:, None] / s).reshape(*d.shape[:-2], -1)
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.asarray(x[:-3], dtype=float), np.asarray(x[-3:], dtype=float)
+        return (np.asarray(x[:-self.nd], dtype=float),
+                np.asarray(x[-self.nd:], dtype=float))
 
     def camera(self, x: np.ndarray, latency: int) -> np.ndarray:
         """Simulated camera signal (K+1, 3) at x."""
@@ -348,10 +379,14 @@ class _Problem:
             r = self.weighted(self.raw(self.moved(pose[1:], delta), latency))
             cols.append(((r[0::2] - r[1::2]) / (2 * self.fd_step)).T)
         q = self.moved(pose[0], delta)[self.frames(latency)]
-        rx, ry = q[:, 0] - self.p0[0] - delta[0], q[:, 1] - self.p0[1] - delta[1]
-        zero, one = np.zeros(self.n), np.ones(self.n)
-        for d in ((one, zero, zero), (zero, one, zero), (-ry, rx, one)):
-            cols.append(self.weighted(np.stack(d, axis=-1))[:, None])
+        for i, (s0, n) in enumerate(zip(self.starts, self.lengths, strict=True)):
+            inside = np.zeros(self.n)
+            inside[s0:s0 + n] = 1.0
+            rx = (q[:, 0] - self.p0[i, 0] - delta[3 * i]) * inside
+            ry = (q[:, 1] - self.p0[i, 1] - delta[3 * i + 1]) * inside
+            zero = np.zeros(self.n)
+            for d in ((inside, zero, zero), (zero, inside, zero), (-ry, rx, inside)):
+                cols.append(self.weighted(np.stack(d, axis=-1))[:, None])
         return np.hstack(cols)
 
     def cost(self, x: np.ndarray, latency: int) -> float:
@@ -373,8 +408,8 @@ class _Problem:
     def reweight(self, x: np.ndarray, latency: int) -> None:
         """Set σ_p, σ_θ to the noise the residuals show (degrees of freedom counted)."""
         phi, delta = self.split(x)
-        d = self.raw(self.moved(self.poses(phi)[0], delta), latency)
-        dof = max(0.5, 1.0 - len(x) / (3.0 * self.n))
+        d = self.raw(self.moved(self.poses(phi)[0], delta), latency)[self.mask > 0]
+        dof = max(0.5, 1.0 - len(x) / (3.0 * self.fitted_rows))
         self.sigma = np.maximum(NOISE_FLOOR, np.sqrt(
             [np.mean(d[:, :2] ** 2) / dof, np.mean(d[:, 2] ** 2) / dof]))
 
@@ -491,31 +526,40 @@ def _estimates(phi: np.ndarray, Jw: np.ndarray, s2: float, tq: float, names: lis
 
 
 def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_FIT,
-             progress: Callable[[float, str], None] | None = None) -> IdentifyResult:
+             progress: Callable[[float, str], None] | None = None,
+             budget_s: float | None = None) -> IdentifyResult:
     """Fit the keys ``fit`` (of :data:`FIT_KEYS`) of ``config`` to ``log``.
 
     Everything not fitted (gains, mapping, limits, layout, the other constants) is
     taken from ``config``. ``progress(fraction, text)`` is called as the fit runs.
+    A log without voltages and without set points is refused (there is nothing to
+    fit against). The log's segments (split at its gaps) are fitted together, each
+    from its own start pose; a log longer than ``budget_s`` (default: the longest
+    ``step.duration``) is fitted on its windows with the most excitation
+    (:func:`sim.robotlog.fit_parts`).
     """
     keys = parse_fit(fit)
     base = log_config(config, log)
+    parts, segments, notes, dropped = _parts(log, base, budget_s)
     log = log.with_times(np.arange(log.samples) * base.controller.period)
     cont = [k for k in CONTINUOUS_KEYS if k in keys]
     fit_latency = LATENCY in keys
     initial: dict[str, Any] = {k: _value(base, k) for k in keys}
     u, warnings = _known_input(log, base, keys)
+    warnings = list(log.warnings) + dropped + warnings
     structural = all(k in cont for k in SCALE_KEYS)
     names, phi0, to_params, (lo, hi) = _parametrization(base, cont, structural)
-    prob = _Problem(base, log, u, to_params, progress)
+    prob = _Problem(base, log, u, to_params, progress, parts)
     # the central differences step fd_step either way: keep them inside the ranges (the
     # traction plant builds a Config per member, which refuses a value out of range)
     lo, hi = lo + prob.fd_step, hi - prob.fd_step
-    p_lim, t_lim = START_BOUND
-    bounds = (np.concatenate([lo, [-p_lim, -p_lim, -t_lim]]),
-              np.concatenate([hi, [p_lim, p_lim, t_lim]]))
-    x0 = np.clip(np.concatenate([phi0, np.zeros(3)]), bounds[0], bounds[1])
+    lim = [START_BOUND if lead == 0 else SEGMENT_START_BOUND for _, _, lead in parts]
+    d_lim = np.array([[p, p, t] for p, t in lim]).ravel()
+    bounds = (np.concatenate([lo, -d_lim]), np.concatenate([hi, d_lim]))
+    x0 = np.clip(np.concatenate([phi0, np.zeros(prob.nd)]), bounds[0], bounds[1])
     lat_range = LIMITS[LATENCY]
-    latencies = list(range(int(lat_range.lo), min(int(lat_range.hi), log.samples // 2) + 1))
+    latencies = list(range(int(lat_range.lo), min(int(lat_range.hi),
+                                                  min(prob.lengths) // 2) + 1))
     x_start = x0
     if base.plant.traction and len(phi0):
         x_start, bounds = _traction_start(prob, x0, names, latencies, bounds)
@@ -535,7 +579,7 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
             raise
         raise LogError(f"{log.source}: the fit failed ({exc}); check the log and the "
                        "--preset it was recorded with") from None
-    phi = x[:-3]
+    phi = x[:-prob.nd]
     dof_n = max(1, len(r) - len(x) - int(fit_latency))
     s2 = float(r @ r) / dof_n
     tq = float(student_t.ppf(0.5 + CONFIDENCE / 2, dof_n))
@@ -564,11 +608,13 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     d_final, d_init = camera - z, camera0 - z
     for d in (d_final, d_init):
         d[:, 2] = wrap(VECTOR, d[:, 2])
-    rms, rms0 = _rms(d_final), _rms(d_init)
-    xy = prob.p0 + x[-3:-1]
-    start = (float(xy[0]), float(xy[1]), float(z[0, 2] + x[-1]))
+    rms, rms0 = _rms(d_final[prob.mask > 0]), _rms(d_init[prob.mask > 0])
+    d0 = x[len(x) - prob.nd:len(x) - prob.nd + 3]  # the first segment's correction
+    xy = prob.p0[0] + d0[:2]
+    start = (float(xy[0]), float(xy[1]), float(z[0, 2] + d0[2]))
     closed = None
-    if not log.open_loop and log.target is None:
+    if (not log.open_loop and len(parts) == 1 and parts[0][2] == 0
+            and log.target is not None and np.all(log.target == log.target[-1])):
         closed = (_closed_loop_rms(base, z, lat0, base.step.start),
                   _closed_loop_rms(_with_values(base, final, lat), z, lat, start))
     if progress is not None:
@@ -577,12 +623,12 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
         fitted=fitted, initial=initial, identifiable=identifiable, warnings=tuple(warnings),
         rms=rms, nrmse=_nrmse(rms, z), rms_initial=rms0, nrmse_initial=_nrmse(rms0, z),
         closed_loop_rms=closed,
-        samples=log.samples, noise=(float(prob.sigma[0]), float(prob.sigma[1])), start=start,
+        samples=prob.n, noise=(float(prob.sigma[0]), float(prob.sigma[1])), start=start,
         combinations=combos, config=fitted_config, predicted=_ro(camera),
         predicted_initial=_ro(camera0), voltages=_ro(u), open_loop=log.open_loop,
         model=("paper" if base.plant.model == "paper" else
                "exact+traction" if base.plant.traction else "exact"),
-        simulations=prob.simulations)
+        simulations=prob.simulations, segments=segments, notes=tuple(notes))
 
 
 def _check_edges(phi: np.ndarray, bounds, names: list[str], fitted: dict[str, Estimate],
@@ -809,6 +855,26 @@ def _with_values(config: Config, params: dict[str, float], latency: int) -> Conf
     c = member_config(config, params, 0)
     return replace(c, plant=replace(c.plant, camera_latency=latency))
 
+
+
+def _parts(log: RobotLog, base: Config, budget_s: float | None):
+    """The parts of the log the fit takes (:func:`sim.robotlog.fit_parts`); refuses a log
+    with nothing to fit against, and a traction fit over several segments."""
+    if not log.open_loop and log.target is None:
+        raise LogError(missing_input(log.source))
+    T = base.controller.period
+    budget = LIMITS["step.duration"].hi if budget_s is None else float(budget_s)
+    out = fit_parts(log, T, budget, MIN_SAMPLES, round(LEAD_IN / T))
+    if base.plant.traction and len(out[0]) > 1:
+        raise LogError(f"{log.source}: a traction fit takes one segment of the log "
+                       f"(this one has {len(out[0])}): choose one with --start and --end")
+    return out
+
+
+def _started(config: Config, pose: np.ndarray) -> Config:
+    """``config`` with the step starting at ``pose`` (a segment's first row)."""
+    return replace(config, step=replace(config.step, start=(
+        float(pose[0]), float(pose[1]), math.remainder(float(pose[2]), 2 * math.pi))))
 
 
 def _ro(a: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ from sim.identify import controller_voltages, identify, parse_fit
 from sim.plants import member_config
 from sim.robotlog import make_log
 from sim.simulate import replay_batch
-from tests.helpers import cfg
+from tests.helpers import cfg, step_log
 
 #: What the logs are made with and the fit must find.
 ALPHA, BETA, LATENCY = 1.2, 11.5, 2  # [N/V], [kg/s], [frames]
@@ -34,7 +34,7 @@ def hidden(model: str, *more: str):
 def closed_loop(request):
     truth = hidden(request.param)
     r = simulate(truth)
-    return truth, r, make_log(r.t, r.measured, source=f"{request.param}.csv")
+    return truth, r, step_log(r, source=f"{request.param}.csv")
 
 
 @pytest.fixture(scope="module")
@@ -150,7 +150,7 @@ def test_mass_with_the_motor_known_is_fitted():
     """m alone (alpha, beta known) is identifiable: the log fixes m/alpha."""
     truth = cfg("plant.model=exact", "robot.mass=3.6", *NOISE, "plant.seed=5")
     r = simulate(truth)
-    res = identify(make_log(r.t, r.measured), cfg(), "robot.mass")
+    res = identify(step_log(r), cfg(), "robot.mass")
     assert res.identifiable
     assert res.fitted["robot.mass"].value == pytest.approx(3.6, rel=0.03)
 
@@ -161,7 +161,7 @@ def test_a_log_without_rotation_hardly_fixes_the_inertia():
     for target in ("0.4,0,0", "0.4,0,1.0"):
         over = ("controller.mapping=decoupled", f"step.target={target}")
         r = simulate(cfg("plant.model=exact", *over, *NOISE))
-        res = identify(make_log(r.t, r.measured), cfg(*over), "motor.alpha,robot.inertia")
+        res = identify(step_log(r), cfg(*over), "motor.alpha,robot.inertia")
         e = res.fitted["robot.inertia"]
         rel[target] = e.std / e.value
         poorly = any("robot.inertia is poorly determined" in w for w in res.warnings)
@@ -182,7 +182,7 @@ def test_fit_keys_are_checked():
 def test_short_or_mismatched_logs_are_refused():
     r = simulate(cfg("plant.model=exact", "step.duration=0.1"))
     with pytest.raises(LogError, match="at least 10"):
-        identify(make_log(r.t, r.measured), cfg())
+        identify(step_log(r), cfg())
     r = simulate(cfg("plant.model=exact", "step.duration=0.5"), [1.0, 1.0, 1.0])
     with pytest.raises(LogError, match="2 voltage columns but the robot has 3 wheels"):
         identify(make_log(r.t, r.measured, r.u[:, :2]), cfg())
@@ -198,7 +198,7 @@ def test_a_log_of_a_robot_at_rest_identifies_nothing():
 
 def test_a_preset_with_walls_is_warned_about():
     r = simulate(cfg("plant.model=exact", "step.duration=1", *NOISE))
-    res = identify(make_log(r.t, r.measured), cfg("plant.model=pymunk", "plant.walls=on"),
+    res = identify(step_log(r), cfg("plant.model=pymunk", "plant.walls=on"),
                    "motor.alpha")
     assert any("plant.walls" in w for w in res.warnings)
 
@@ -212,7 +212,7 @@ def slipping(model: str):
     """A closed-loop 2 s step on a slippery floor: every wheel slips at the start."""
     truth = hidden(model, "plant.traction=on", f"plant.friction_mu={MU}", "step.duration=2")
     r = simulate(truth)
-    return r, make_log(r.t, r.measured, source=f"slip-{model}.csv")
+    return r, step_log(r, source=f"slip-{model}.csv")
 
 
 @pytest.fixture(scope="module", params=["exact", "pymunk"])
@@ -268,7 +268,7 @@ def test_a_log_that_never_slips_bounds_friction_from_below_only():
                    "step.duration=1.5")
     r = simulate(truth)
     assert not np.any(np.asarray(r.traction.slip_time) > 0)
-    log = make_log(r.t, r.measured)  # no target column: the config gives the target
+    log = step_log(r)  # no target column: the config gives the target
     known = cfg("plant.traction=on", "step.target=0.05,0.02,0.1", f"motor.alpha={ALPHA}",
                 f"motor.beta={BETA}", f"plant.camera_latency={LATENCY}")
     res = identify(log, known, "plant.friction_mu")
@@ -283,7 +283,7 @@ def test_a_log_that_never_slips_bounds_friction_from_below_only():
 def test_fitting_friction_needs_traction_on():
     r = simulate(cfg("plant.model=exact", "step.duration=1"))
     with pytest.raises(ConfigError, match="plant.friction_mu needs plant.traction=on"):
-        identify(make_log(r.t, r.measured), cfg(), "plant.friction_mu")
+        identify(step_log(r), cfg(), "plant.friction_mu")
 
 
 def test_replay_on_the_traction_plant_reproduces_a_slipping_run():
@@ -333,7 +333,7 @@ def test_a_replay_in_which_the_robot_tips_is_warned_about():
     assert r.traction.tip_time is not None
     known = cfg("plant.traction=on", "robot.com_height=0.2", f"motor.alpha={ALPHA}",
                 f"motor.beta={BETA}", f"plant.camera_latency={LATENCY}")
-    res = identify(make_log(r.t, r.measured), known, "plant.friction_mu")
+    res = identify(step_log(r), known, "plant.friction_mu")
     assert any("the robot tips in the fitted replay" in w for w in res.warnings)
 
 
@@ -341,4 +341,4 @@ def test_fitting_friction_on_the_papers_model_is_refused_with_what_to_set():
     r = simulate(cfg("plant.model=exact", "step.duration=1"))
     with pytest.raises(ConfigError, match="needs plant.model=exact or pymunk with "
                                           "plant.traction=on"):
-        identify(make_log(r.t, r.measured), cfg("plant.model=paper"), "plant.friction_mu")
+        identify(step_log(r), cfg("plant.model=paper"), "plant.friction_mu")

@@ -107,7 +107,12 @@ def test_bag_with_topic_in_the_cli(tmp_path, capsys):
     r = simulate(cfg("plant.model=exact", "step.duration=1.5", "plant.camera_noise_pos=0.001"))
     ns = [1_000_000_000 + 20_000_000 * k for k in range(len(r.t))]
     bag = write_bag(tmp_path / "bag", "mcap", ns, r.measured, pose_topic="/vision/robot0")
-    code, out, _ = run(capsys, "identify", bag, "--topic", "/vision/robot0", "--json")
+    code, out, err = run(capsys, "identify", bag, "--topic", "/vision/robot0")
+    assert code == 2 and "poses only, no commands and no set points" in err
+    assert "--step-target X,Y,THETA" in err and out == ""  # never the preset's step
+    target = ",".join(f"{v:g}" for v in r.config.step.target)
+    code, out, _ = run(capsys, "identify", bag, "--topic", "/vision/robot0", "--step-target",
+                       target, "--json")
     doc = json.loads(out)
     assert code == 0 and doc["log"]["messages"] == len(r.t)
     assert doc["fitted"]["motor.alpha"]["value"] == pytest.approx(1.4543, rel=0.01)
@@ -129,9 +134,9 @@ GOOD = to_csv(make_log(np.arange(20) * 0.02, np.zeros((20, 3))))
     ("a.csv", "t,x,y,theta\n0,0,0,0\n0.02,zero,0,0\n", [], "'zero' is not a number"),
     ("a.csv", "t,x,y,theta\n0,0,0,0\n0.02,NaN,0,0\n", [], "not a finite number"),
     ("a.csv", "t,x,y,theta\n0,0,0,0\n0.04,0,0,0\n0.02,0,0,0\n", [], "time does not increase"),
-    ("a.csv", GOOD, ["--set", "controller.rate_hz=100"], "controller.rate_hz is 100 Hz"),
+    ("a.csv", GOOD, ["--start", "5"], "--start 5 s is after the log's end"),
     ("a.csv", GOOD, ["--fit", "robot.L"], "cannot fit 'robot.L'"),
-    ("a.csv", GOOD, ["--topic", "/pose"], "apply to ROS 2 bags"),
+    ("a.csv", GOOD, ["--topic", "/pose"], "apply to bags"),
     ("a.bin", "\x00\xff\xfe", [], "not a text file"),
 ])
 def test_bad_logs_are_one_line_and_exit_2(tmp_path, capsys, name, text, args, match):

@@ -12,9 +12,17 @@ import pytest
 from sim import simulate
 from sim.errors import LogError
 from sim.identify import identify
-from sim.robotlog import bag_topics, make_log, parse_csv, read_log, to_csv
+from sim.robotlog import (
+    LogOptions,
+    bag_topics,
+    load_log,
+    make_log,
+    parse_csv,
+    read_log,
+    to_csv,
+)
 from tests.bags import write_bag
-from tests.helpers import cfg
+from tests.helpers import cfg, step_log
 
 RATE = 50.0
 NOISE = ("plant.camera_noise_pos=0.001", "plant.camera_noise_heading=0.01")
@@ -59,10 +67,13 @@ def test_csv_round_trip_with_comments_voltages_and_targets():
 def test_bag_gives_the_same_fit_as_the_csv(tmp_path, storage, closed_loop_run):
     r = closed_loop_run
     csv_path = tmp_path / "log.csv"
-    csv_path.write_text(to_csv(make_log(r.t, r.measured)))
+    csv_path.write_text(to_csv(step_log(r)))
     bag = write_bag(tmp_path / f"bag_{storage}", storage, stamps(len(r.t)), r.measured)
-    from_csv, from_bag = read_log(csv_path, RATE), read_log(bag, RATE, "/robot/pose")
+    from_csv = read_log(csv_path, RATE)
+    from_bag = load_log(bag, RATE, LogOptions(topic="/robot/pose",
+                                              step_target=r.config.step.target))
     np.testing.assert_allclose(from_bag.pose, from_csv.pose, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(from_bag.target, from_csv.target)
     assert from_bag.messages == len(r.t) and f"{len(r.t)} messages on /robot/pose" in \
         from_bag.note
     a, b = identify(from_csv, cfg()), identify(from_bag, cfg())
@@ -142,10 +153,11 @@ def test_a_zip_member_cannot_escape(tmp_path):
     ("", "empty"),
     ("t,x,y\n0,0,0\n", "missing column 'theta'"),
     ("t,x,y,theta\n", "no data rows"),
-    ("t,x,y,theta\n0,0,0,0\n0.02,abc,0,0\n", "row 2, column x: 'abc' is not a number"),
-    ("t,x,y,theta\n0,0,0,0\n0.02,nan,0,0\n", "row 2, column x: 'nan' is not a finite"),
-    ("t,x,y,theta\n0,0,0,0\n0.04,0,0,0\n0.02,0,0,0\n", "time does not increase at row 3"),
-    ("t,x,y,theta\n0,0,0,0\n0.02,0,0\n", "row 2 has 3 fields"),
+    ("t,x,y,theta\n0,0,0,0\n0.02,abc,0,0\n", "line 3, column x: 'abc' is not a number"),
+    ("# a comment\nt,x,y,theta\n0,0,0,0\n\n0.02,nan,0,0\n",
+     "line 5, column x: 'nan' is not a finite"),
+    ("t,x,y,theta\n0,0,0,0\n0.04,0,0,0\n0.02,0,0,0\n", "line 4: time does not increase"),
+    ("t,x,y,theta\n0,0,0,0\n0.02,0,0\n", "line 3 has 3 fields"),
     ("t,x,y,theta,u1,u3\n0,0,0,0,1,1\n", "without gaps"),
     ("t,x,y,theta,target_x\n0,0,0,0,1\n", "needs all of target_x"),
     ("t,x,x,y,theta\n0,0,0,0,0\n", "appears twice"),
@@ -155,11 +167,14 @@ def test_bad_csv_is_named(text, match):
         parse_csv(text, "bad.csv")
 
 
-def test_rows_at_another_rate_are_refused(tmp_path):
+def test_rows_at_another_rate_are_resampled(tmp_path):
+    """A 30 Hz CSV goes onto the 50 Hz grid like a bag: x = 0.3 t interpolates exactly."""
     p = tmp_path / "slow.csv"
-    p.write_text("t,x,y,theta\n" + "".join(f"{k / 30},0,0,0\n" for k in range(20)))
-    with pytest.raises(LogError, match=r"\(30 Hz\) but controller.rate_hz is 50 Hz"):
-        read_log(p, RATE)
+    p.write_text("t,x,y,theta\n" + "".join(f"{k / 30},{0.3 * k / 30},0,0\n" for k in range(31)))
+    log = read_log(p, RATE)
+    assert log.samples == 51 and "31 rows resampled onto 51 control samples" in log.note
+    np.testing.assert_allclose(log.pose[:, 0], 0.3 * np.arange(51) / RATE, atol=1e-12)
+    assert log.spacing == pytest.approx((1 / 30, 1 / 30), rel=1e-6)
 
 
 def test_bad_bags_are_named(tmp_path, closed_loop_run):

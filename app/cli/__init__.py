@@ -16,6 +16,7 @@ from sim.errors import OmnitunerError
 from . import (
     analyze,
     identify,
+    inspect,
     kinematics,
     limit,
     perfmap,
@@ -30,8 +31,8 @@ from . import (
 from .common import EXIT_USAGE, Parser, one_line
 
 #: The command modules, in the order ``omnituner --help`` lists them.
-COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, identify, limit,
-            track, preset, serve)
+COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, identify, inspect,
+            limit, track, preset, serve)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,6 +7,7 @@ import math
 import sys
 
 from . import common
+from .logargs import add_log_args, log_options
 
 _SCALE = {"x": (1000.0, "mm"), "y": (1000.0, "mm"), "theta": (1.0, "rad")}
 
@@ -56,11 +57,11 @@ def fit_note(log_source: str, result, keys: tuple[str, ...]) -> str:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from sim.identify import UNITS, identify, parse_fit
-    from sim.robotlog import read_log
+    from sim.robotlog import load_log
 
     config = common.config_from(args)
     keys = parse_fit(args.fit)
-    log = read_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
+    log = load_log(args.log, config.controller.rate_hz, log_options(args))
     result = identify(log, config, keys)
     saved = None
     if args.save_preset:
@@ -84,8 +85,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
             else "closed loop (voltages recomputed from the controller's gains)")
     print(f"{log.source}: {result.samples} samples at {config.controller.rate_hz:g} Hz, {kind}; "
           f"{result.model} model")
-    if log.note:
-        print(f"  {log.note}")
+    for n in ([log.note] if log.note else []) + list(result.notes):
+        print(f"  {n}")
     rows = [("", "before", "after", "± std", "95 % interval")]
     for k, e in result.fitted.items():
         label = f"{k} [{UNITS.get(k, '')}]"
@@ -121,12 +122,9 @@ def register(sub) -> None:
     p = sub.add_parser("identify", help="fit the motor constants (and more) to a robot log",
                        description="Fit the plant's unknowns to a log of the real robot: a CSV "
                        "(t, x, y, theta [, u1..uN] [, target_x, target_y, target_theta]) or a "
-                       "ROS 2 bag (rosbag2 folder, .mcap, .db3 or a zip of the folder).")
-    p.add_argument("log", help="CSV file or ROS 2 bag")
-    p.add_argument("--topic", default=None,
-                   help="bag: pose topic (PoseStamped, Pose2D or Odometry)")
-    p.add_argument("--voltage-topic", default=None,
-                   help="bag: wheel voltages topic (Float64MultiArray); replays open loop")
+                       "bag (ROS 1 .bag; rosbag2 folder, .mcap, .db3 or a zip of the folder). "
+                       "The log needs voltages, commands or set points.")
+    add_log_args(p)
     common.add_config_args(p)
     p.add_argument("--fit", default="motor.alpha,motor.beta,plant.camera_latency",
                    help="comma-separated keys among motor.alpha, motor.beta, robot.mass, "

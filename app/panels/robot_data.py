@@ -13,6 +13,7 @@ Motor, Robot and Plant folders marked as identified.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import html
 import math
 import shutil
@@ -27,7 +28,7 @@ import viser
 from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult
-from sim.robotlog import POSE_TYPES, VOLTAGE_TYPE, RobotLog, bag_topics, read_log
+from sim.robotlog import COMMAND_TYPES, POSE_TYPES, RobotLog, bag_topics, read_log
 
 from ..jobs import JobCancelled, fit_job
 from ..offload import Offloader, interrupter, run_in
@@ -131,10 +132,11 @@ class RobotDataPanel:
                 self._fail_load(str(exc).replace(str(path), name))
                 return
             poses = tuple(t.name for t in topics if t.msgtype in POSE_TYPES)
-            volts = tuple(t.name for t in topics if t.msgtype == VOLTAGE_TYPE)
+            volts = tuple(t.name for t in topics if t.msgtype in COMMAND_TYPES)
             if not poses:
                 listing = ", ".join(f"{t.name} ({t.msgtype})" for t in topics) or "none"
-                self._fail_load(f"{name}: no pose topic (PoseStamped, Pose2D or Odometry) in "
+                self._fail_load(f"{name}: no pose topic (PoseStamped, PoseWithCovarianceStamped, "
+                                f"Pose2D, Odometry or /tf) in "
                                 f"the bag; topics: {listing}")
                 return
             with self._page():
@@ -177,9 +179,7 @@ class RobotDataPanel:
         except OmnitunerError as exc:
             self._fail_load(str(exc).replace(str(path), self._source))
             return
-        log = RobotLog(t=log.t, pose=log.pose, voltages=log.voltages, target=log.target,
-                       source=self._source, messages=log.messages,
-                       note=log.note)
+        log = dataclasses.replace(log, source=self._source)
         self.log, self.result = log, None
         kind = "voltages logged: replayed open loop" if log.open_loop else \
             "no voltages: recomputed from the controller's gains"
