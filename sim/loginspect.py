@@ -59,10 +59,10 @@ def inspect_log(log: RobotLog, config: Config) -> dict[str, Any]:
         ac = savgol_filter(z, w, 3, deriv=2, delta=T, axis=0)
         vel.append(_body(v, smooth[:, 2]))
         acc.append(_body(ac, smooth[:, 2]))
-    noise = {"pos_m": None, "heading_rad": None}
-    peak_speed = dict.fromkeys(AXES)
-    peak_accel = dict.fromkeys(AXES)
-    excitation = dict.fromkeys(AXES)
+    noise: dict[str, float | None] = {"pos_m": None, "heading_rad": None}
+    peak_speed: dict[str, float | None] = dict.fromkeys(AXES)
+    peak_accel: dict[str, float | None] = dict.fromkeys(AXES)
+    excitation: dict[str, float | None] = dict.fromkeys(AXES)
     if resid:
         w_ = _window(T, 10**6)
         h0 = float(savgol_coeffs(w_, 3)[w_ // 2])
