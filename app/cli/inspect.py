@@ -28,7 +28,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
           f"{info['spacing_s']['max'] * 1000:.3g} ms)")
     for t in info["topics"]:
         print(f"  topic {t['name']} ({t['type']}, {t['count']} messages)")
-    print(f"  {log.note}")
+    if log.note:
+        print(f"  {log.note}")
     for g in info["gaps"]:
         print(f"  gap at {g['t']:.3f} s: {g['length_s']:.3g} s without a pose")
     st = info["stamps"]
