@@ -112,11 +112,12 @@ FLAT_LOG_STD = 1.0
 #: A log-std beyond this leaves a value undetermined whatever the directions say [-].
 MAX_LOG_STD = 50.0
 AXES = ("x", "y", "theta")
-#: A segment that does not start the log starts in motion; the replay starts at rest,
-#: so the first LEAD_IN of it is replayed but not fitted (the start velocity's effect
-#: decays with the motor's time constant m/β ~ 0.1 s, and the offset it leaves is the
+#: A segment that does not start the log starts in motion: its replay starts with the
+#: velocity a quadratic through its first rows gives (:func:`_start_velocity`), and its
+#: first LEAD_IN is replayed but not fitted (the error of that velocity decays with the
+#: motor's time constant, about m/β ~ 0.1 s; the offset it leaves is absorbed by the
 #: segment's start correction) [s].
-LEAD_IN = 0.5
+LEAD_IN = 0.4
 #: ... and such a segment's start correction may be this large: position [m], heading [rad].
 SEGMENT_START_BOUND = (0.5, 0.5)
 
@@ -287,6 +288,8 @@ class _Problem:
         self.segs = len(parts)
         self.nd = 3 * self.segs
         self.us = [np.asarray(u[a:b]) for a, b, _ in parts]
+        self.v0 = [None if lead == 0 else _start_velocity(pose[a:b], config.controller.period)
+                   for a, b, lead in parts]
         self.configs = [config if i == 0 and a == 0 else _started(config, pose[a])
                         for i, (a, _, _) in enumerate(parts)]
         self.mask = np.ones(len(self.z))
@@ -325,8 +328,8 @@ class _Problem:
                 q[j] += sign * self.fd_step
                 members.append(q)
         params = self.to_params(np.array(members)) if len(phi) else None
-        pose = np.concatenate([replay_batch(c, u, params).pose
-                               for c, u in zip(self.configs, self.us, strict=True)], axis=1)
+        pose = np.concatenate([replay_batch(c, u, params, velocity=v).pose for c, u, v in
+                               zip(self.configs, self.us, self.v0, strict=True)], axis=1)
         self.simulations += 1
         if self.progress is not None:
             self.progress(min(0.95, self.simulations / EXPECTED_SIMULATIONS),
@@ -614,6 +617,7 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     start = (float(xy[0]), float(xy[1]), float(z[0, 2] + d0[2]))
     closed = None
     if (not log.open_loop and len(parts) == 1 and parts[0][2] == 0
+            and parts[0][1] - parts[0][0] == log.samples
             and log.target is not None and np.all(log.target == log.target[-1])):
         closed = (_closed_loop_rms(base, z, lat0, base.step.start),
                   _closed_loop_rms(_with_values(base, final, lat), z, lat, start))
@@ -869,6 +873,17 @@ def _parts(log: RobotLog, base: Config, budget_s: float | None):
         raise LogError(f"{log.source}: a traction fit takes one segment of the log "
                        f"(this one has {len(out[0])}): choose one with --start and --end")
     return out
+
+
+def _start_velocity(z: np.ndarray, T: float, width: int = 9) -> tuple[float, float, float]:
+    """Body-frame velocity at the first row of ``z`` (a segment that starts in motion):
+    the slope at row 0 of a quadratic fitted to its first ``width`` rows."""
+    n = min(width, len(z))
+    t = np.arange(n) * T
+    slope = np.polyfit(t, np.asarray(z[:n], dtype=float), 2)[1]  # d/dt at t = 0
+    c, s = math.cos(z[0, 2]), math.sin(z[0, 2])
+    return (float(c * slope[0] + s * slope[1]), float(-s * slope[0] + c * slope[1]),
+            float(slope[2]))
 
 
 def _started(config: Config, pose: np.ndarray) -> Config:

@@ -328,7 +328,8 @@ class ReplayResult:
 
 
 def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | None = None,
-                 backend: Backend = VECTOR) -> ReplayResult:
+                 backend: Backend = VECTOR,
+                 velocity: tuple[float, float, float] | None = None) -> ReplayResult:
     """Drive the ``exact`` (or ``paper``) model with a logged voltage sequence.
 
     ``voltages`` has shape (K+1, N): row k is held over period k (zero-order hold;
@@ -339,6 +340,10 @@ def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | 
     With ``plant.traction`` on (``exact``), each member runs on its own
     :class:`~sim.plants.TractionPlant` (wheel loads, friction and slip), and ``params``
     may hold ``plant.friction_mu`` too.
+
+    ``velocity``: the body-frame velocity (ẋ_b [m/s], ẏ_b [m/s], θ̇ [rad/s]) the run
+    starts with instead of rest (a log's segment that starts in motion; not on the
+    traction plant).
     """
     u = np.asarray(voltages, dtype=float)
     n_wheels = config.robot.n_wheels
@@ -357,9 +362,13 @@ def replay_batch(config: Config, voltages: np.ndarray, params: dict[str, Any] | 
     rows = u.tolist()
     t = np.arange(len(rows)) * config.controller.period
     if traction:
+        if velocity is not None:
+            raise ConfigError("a start velocity is not supported on the traction plant")
         return _replay_traction(config, rows, phys, n_batch, t)
     start = tuple(np.full(n_batch, v) for v in config.step.start)
     plant = ModelPlant(config, backend, start=start, model=model, params=phys or None)
+    if velocity is not None:
+        plant.s[3:6] = [plant.s[3] + float(v) for v in velocity]
     poses = []
     for k, row in enumerate(rows):
         poses.append(plant.pose())

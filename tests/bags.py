@@ -53,8 +53,10 @@ def voltage_message(values):
 
 def write_bag(path: Path, storage: str, stamps_ns, poses, voltages=None,
               pose_type: str = "geometry_msgs/msg/PoseStamped", pose_topic: str = "/robot/pose",
-              voltage_topic: str = "/robot/wheel_voltages", extra_topic: bool = True) -> Path:
-    """A rosbag2 folder with one pose message per stamp (and voltages if given)."""
+              voltage_topic: str = "/robot/wheel_voltages", extra_topic: bool = True,
+              header_ns=None) -> Path:
+    """A rosbag2 folder with one pose message per stamp (and voltages if given); the
+    header stamps are the bag's stamps unless ``header_ns`` gives others."""
     with Writer(path, version=9, storage_plugin=STORAGES[storage]) as w:
         pc = w.add_connection(pose_topic, pose_type, typestore=STORE)
         vc = (w.add_connection(voltage_topic, "std_msgs/msg/Float64MultiArray", typestore=STORE)
@@ -65,7 +67,8 @@ def write_bag(path: Path, storage: str, stamps_ns, poses, voltages=None,
                 T["std_msgs/msg/String"](data="go"), "std_msgs/msg/String"))
         for k, ns in enumerate(stamps_ns):
             x, y, th = (float(v) for v in poses[k])
-            w.write(pc, int(ns), STORE.serialize_cdr(pose_message(pose_type, int(ns), x, y, th),
+            hdr = int(ns) if header_ns is None else int(header_ns[k])
+            w.write(pc, int(ns), STORE.serialize_cdr(pose_message(pose_type, hdr, x, y, th),
                                                      pose_type))
             if vc is not None:
                 w.write(vc, int(ns), STORE.serialize_cdr(voltage_message(voltages[k]),

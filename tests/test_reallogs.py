@@ -128,18 +128,20 @@ def test_jittered_csv_with_its_own_headers_in_degrees(tmp_path, run, clean):
 
 def test_dropouts_split_the_log_into_segments_fitted_together(tmp_path, run, clean):
     keep = np.ones(len(run.t), dtype=bool)
-    keep[(run.t > 0.6) & (run.t < 0.8)] = False  # 0.2 s without a pose, twice
-    keep[(run.t > 1.3) & (run.t < 1.5)] = False
-    keep[(run.t > 1.92) & (run.t < 1.96)] = False  # leaves a 2-sample tail: dropped
+    keep[(run.t > 0.5) & (run.t < 0.7)] = False  # 0.2 s without a pose, twice
+    keep[(run.t > 1.1) & (run.t < 1.3)] = False  # leaves 0.7-1.1 s: too short, dropped
+    keep[(run.t > 1.9) & (run.t < 1.97)] = False  # leaves a 2-sample tail: dropped
     bag = write_bag(tmp_path / "mocap", "mcap", [s for s, k in zip(ns(len(run.t)), keep,
                                                                     strict=True) if k],
                     run.measured[keep], extra_topic=False)
     log = load_log(bag, RATE, LogOptions(step_target=target_of(run)))
-    assert len(log.gaps) == 3 and log.gaps[0][1] == pytest.approx(0.22, abs=1e-9)
+    assert len(log.gaps) == 3 and log.gaps[0][1] == pytest.approx(0.2, abs=1e-9)
     assert len(log.parts()) == 4
     res = identify(log, cfg("plant.camera_latency=1"), FIT)
-    assert len(res.segments) == 3 and any("dropped" in w for w in res.warnings)
-    assert any("3 segments fitted together" in n for n in res.notes)
+    assert res.segments == pytest.approx(((0.0, 0.5), (1.3, 1.9)), abs=1e-9)
+    assert sum("dropped" in w for w in res.warnings) == 2
+    assert any("0.7-1.1 s dropped" in w for w in res.warnings)
+    assert any("2 segments fitted together" in n for n in res.notes)
     agrees(res, clean)
 
 
@@ -167,20 +169,22 @@ def test_a_long_log_is_fitted_on_its_most_excited_windows():
 
 
 def _pose_only(rng):
-    """4 s of smooth (sinusoidal) voltages, camera noise 1 mm / 0.01 rad, two 0.2 s
-    dropouts: the true accelerations and the log of poses only."""
+    """4 s of smooth voltages (sinusoids under a sin² envelope, so they start and end
+    at 0 V), camera noise 1 mm / 0.01 rad, two 0.2 s dropouts: the true body-frame
+    accelerations and the log of poses only."""
     config = cfg(*TRUTH)
     n = int(4 / T) + 1
     tk = np.arange(n) * T
-    u = np.column_stack([3 * np.sin(2 * np.pi * 0.5 * tk + p) for p in (0, 2, 4)])
+    env = np.sin(np.pi * tk / 4.0) ** 2
+    u = np.column_stack([4 * env * np.sin(2 * np.pi * 0.5 * tk + p) for p in (0, 2, 4)])
     pose = replay_batch(config, u).pose[0]
     v = np.gradient(pose, T, axis=0)
     a = np.gradient(v, T, axis=0)
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
     acc = np.column_stack([c * a[:, 0] + s * a[:, 1], -s * a[:, 0] + c * a[:, 1], a[:, 2]])
     z = pose + rng.normal(0, [1e-3, 1e-3, 1e-2], pose.shape)
-    keep = ~(((tk > 1.0) & (tk < 1.2)) | ((tk > 2.5) & (tk < 2.7)))
-    return acc[5:-5], tk[keep], z[keep]
+    keep = ~(((tk > 0.6) & (tk < 0.8)) | ((tk > 3.3) & (tk < 3.5)))
+    return acc[1:-1], tk[keep], z[keep]
 
 
 def test_a_pose_only_log_is_refused_and_inspected_truthfully(tmp_path, capsys):
@@ -196,8 +200,8 @@ def test_a_pose_only_log_is_refused_and_inspected_truthfully(tmp_path, capsys):
     assert set(info) >= {"topics", "duration_s", "rate_hz", "spacing_s", "gaps", "stamps",
                          "noise", "peak_speed", "peak_accel", "excitation", "supports"}
     assert info["rate_hz"] == pytest.approx(RATE, rel=0.1)
-    assert [g["t"] for g in info["gaps"]] == pytest.approx([1.0, 2.5], rel=0.1)
-    assert [g["length_s"] for g in info["gaps"]] == pytest.approx([0.22, 0.22], rel=0.1)
+    assert [g["t"] for g in info["gaps"]] == pytest.approx([0.6, 3.3], rel=0.1)
+    assert [g["length_s"] for g in info["gaps"]] == pytest.approx([0.2, 0.2], rel=0.1)
     assert info["noise"]["pos_m"] == pytest.approx(1e-3, rel=0.1)
     assert info["noise"]["heading_rad"] == pytest.approx(1e-2, rel=0.1)
     for j, ax in enumerate(("x", "y")):
@@ -207,12 +211,17 @@ def test_a_pose_only_log_is_refused_and_inspected_truthfully(tmp_path, capsys):
 
 
 def test_bags_with_bad_stamps_are_counted(tmp_path, run):
-    stamps = ns(len(run.t))
+    received = ns(len(run.t))
+    stamps = list(received)
     stamps[10] = stamps[9]  # repeated
     stamps[20], stamps[21] = stamps[21], stamps[20]  # one goes backwards
-    bag = write_bag(tmp_path / "b", "mcap", stamps, run.measured, extra_topic=False)
+    stamps[30] = 0  # a publisher that did not stamp this one
+    bag = write_bag(tmp_path / "b", "mcap", received, run.measured, extra_topic=False,
+                    header_ns=stamps)
     log = load_log(bag, RATE)
-    assert log.stamps == (1, 1, 0)
-    assert "1 stamps went backwards, 1 stamps repeated" in log.note
+    assert log.stamps == (1, 1, 1)
+    assert "1 stamps went backwards, 1 stamps repeated, 1 stamps were zero (left out)" in \
+        log.note
     info = inspect_log(log, cfg())
-    assert info["stamps"] == {"backwards": 1, "repeated": 1, "zero": 0}
+    assert info["stamps"] == {"backwards": 1, "repeated": 1, "zero": 1}
+    assert load_log(bag, RATE, LogOptions(time="receive")).stamps == (0, 0, 0)

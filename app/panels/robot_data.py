@@ -38,7 +38,7 @@ from ..worker import LatestWins
 MAX_UPLOAD_BYTES = 20 * 1024 * 1024
 NO_VOLTAGES = "(none: closed loop)"
 #: What the upload's file chooser offers (the page's input ``accept`` attribute).
-ACCEPT = ".csv,.zip,text/csv,application/zip"
+ACCEPT = ".csv,.zip,.bag,text/csv,application/zip"
 LABELS = {"motor.alpha": "α", "motor.beta": "β", "robot.mass": "mass m",
           "robot.inertia": "inertia J", "plant.camera_latency": "camera latency",
           "plant.friction_mu": "friction μ"}
@@ -120,12 +120,15 @@ class RobotDataPanel:
                       "limit for a log", error=True)
             return
         is_zip = f.content[:4] == b"PK\x03\x04" or name.lower().endswith(".zip")
-        if not is_zip and not name.lower().endswith(".csv"):
+        is_ros1 = not is_zip and (f.content[:13] == b"#ROSBAG V2.0\n" or
+                                  name.lower().endswith(".bag"))
+        if not is_zip and not is_ros1 and not name.lower().endswith(".csv"):
             name += ".csv"  # read as CSV, whatever it was called
-        path = self._dir / ("upload.zip" if is_zip else "upload.csv")
+        path = self._dir / ("upload.zip" if is_zip else "upload.bag" if is_ros1 else
+                            "upload.csv")
         path.write_bytes(f.content)
         self._path, self._source = path, name
-        if is_zip:
+        if is_zip or is_ros1:
             try:
                 topics = bag_topics(path)
             except OmnitunerError as exc:
@@ -170,7 +173,7 @@ class RobotDataPanel:
         with self._page():
             self.progress.visible = False
         path = self._path
-        bag = path.suffix == ".zip"
+        bag = path.suffix in (".zip", ".bag")
         topic = str(self.topic.value) if bag else None
         volts = str(self.voltage_topic.value) if bag else None
         try:
@@ -181,12 +184,13 @@ class RobotDataPanel:
             return
         log = dataclasses.replace(log, source=self._source)
         self.log, self.result = log, None
-        kind = "voltages logged: replayed open loop" if log.open_loop else \
-            "no voltages: recomputed from the controller's gains"
+        kind = ("voltages logged: replayed open loop" if log.open_loop else
+                "set points logged: voltages recomputed from the controller's gains"
+                if log.target is not None else "no voltages and no set points")
         extra = f"; {log.note}" if log.note else ""
         with self._page():
             self._say(f"{self._source}: {log.samples} samples, {log.t[-1]:.2f} s; {kind}"
-                      f"{extra}.")
+                      f"{extra}. {summary_text(log, self._config())}")
             self.report.content = ""
             self.fit.disabled = False
             self.accept_button.disabled = True
@@ -292,6 +296,37 @@ class RobotDataPanel:
         self._cancel_fit()
         self.worker.close()
         shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def summary_text(log: RobotLog, config: Config) -> str:
+    """What ``omnituner inspect`` says of the log, in one paragraph."""
+    from sim.loginspect import inspect_log
+
+    info = inspect_log(log, config)
+    parts = [f"Rate {info['rate_hz']:.4g} Hz (spacing median "
+             f"{info['spacing_s']['median'] * 1000:.3g} ms, worst "
+             f"{info['spacing_s']['max'] * 1000:.3g} ms)"]
+    if info["gaps"]:
+        parts.append(f"{len(info['gaps'])} gaps (" + ", ".join(
+            f"{g['length_s']:.2g} s at {g['t']:.2f} s" for g in info["gaps"][:5]) + ")")
+    st = info["stamps"]
+    if any(st.values()):
+        parts.append(f"stamps: {st['backwards']} backwards, {st['repeated']} repeated, "
+                     f"{st['zero']} zero")
+    n = info["noise"]
+    if n["pos_m"] is not None:
+        pa = info["peak_accel"]
+        parts.append(f"camera noise {n['pos_m'] * 1000:.2g} mm, {n['heading_rad']:.2g} rad; "
+                     f"peak acceleration x {pa['x']:.2g}, y {pa['y']:.2g} m/s² "
+                     f"(floor μg {info['floor_limit_mps2']:.2g})")
+    no = [f"{k}: {v}" for k, v in info["supports"].items() if v is not True]
+    yes = [k for k, v in info["supports"].items() if v is True]
+    if yes:
+        parts.append("supports " + ", ".join(yes))
+    if no:
+        parts.append("not: " + "; ".join(no))
+    parts += [f"warning: {w}" for w in info["warnings"]]
+    return ". ".join(parts) + "."
 
 
 def _error_html(message: str) -> str:

@@ -88,11 +88,15 @@ def test_a_zipped_bag_offers_its_topics(page, tmp_path):
     note = page.locator("#ot-log-ok")
     note.wait_for(timeout=15_000)
     assert f"{len(r.t)} messages on /vision/me resampled" in note.inner_text()
-    assert "no voltages" in note.inner_text()
+    text = note.inner_text()
+    assert "no voltages and no set points" in text
+    # the summary of omnituner inspect, on upload: rate, and the fit it cannot support
+    assert "Rate 50 Hz" in text and "not: motor.alpha,motor.beta: poses only" in text
     # choose the voltage topic: the log becomes an open-loop one
     row(page, "Voltage topic").locator("input").first.click()
     page.get_by_role("option", name="/robot/wheel_voltages", exact=True).click()
     page.locator("#ot-log-ok", has_text="replayed open loop").wait_for(timeout=15_000)
+    assert "supports motor.alpha,motor.beta" in page.locator("#ot-log-ok").inner_text()
 
 
 SLIP = EXAMPLE.with_name("example-log-slip.csv")
