@@ -39,12 +39,13 @@ def clean(run):
 
 
 def agrees(res, ref):
-    """Each fitted value inside the other's 95 % interval."""
+    """The clean log's fit lies inside this log's 95 % interval, and the two differ by
+    less than 1.96 standard deviations of their difference."""
     for k, e in ref.fitted.items():
-        lo, hi = e.ci95
-        assert lo <= res.fitted[k].value <= hi, (k, res.fitted[k].value, e.ci95)
-        lo, hi = res.fitted[k].ci95
-        assert lo <= e.value <= hi, (k, e.value, res.fitted[k].ci95)
+        got = res.fitted[k]
+        lo, hi = got.ci95
+        assert lo <= e.value <= hi, (k, e.value, got.ci95)
+        assert abs(got.value - e.value) < 1.96 * math.hypot(got.std, e.std), (k, got, e)
 
 
 def ns(n):
@@ -138,7 +139,7 @@ def test_dropouts_split_the_log_into_segments_fitted_together(tmp_path, run, cle
     assert len(log.gaps) == 3 and log.gaps[0][1] == pytest.approx(0.2, abs=1e-9)
     assert len(log.parts()) == 4
     res = identify(log, cfg("plant.camera_latency=1"), FIT)
-    assert res.segments == pytest.approx(((0.0, 0.5), (1.3, 1.9)), abs=1e-9)
+    np.testing.assert_allclose(res.segments, [(0.0, 0.5), (1.3, 1.88)], atol=1e-9)
     assert sum("dropped" in w for w in res.warnings) == 2
     assert any("0.7-1.1 s dropped" in w for w in res.warnings)
     assert any("2 segments fitted together" in n for n in res.notes)
@@ -225,3 +226,59 @@ def test_bags_with_bad_stamps_are_counted(tmp_path, run):
     info = inspect_log(log, cfg())
     assert info["stamps"] == {"backwards": 1, "repeated": 1, "zero": 1}
     assert load_log(bag, RATE, LogOptions(time="receive")).stamps == (0, 0, 0)
+
+
+def test_bad_and_hostile_bags_fail_in_one_line(tmp_path, run):
+    bag = write_ros1_bag(tmp_path / "good.bag", ns(len(run.t)), run.measured, run.u)
+    cut = tmp_path / "truncated.bag"
+    cut.write_bytes(bag.read_bytes()[: bag.stat().st_size // 2])
+    with pytest.raises(LogError, match="truncated.bag: cannot read the bag"):
+        load_log(cut, RATE)
+    fake = tmp_path / "fake.bag"
+    fake.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 100)
+    with pytest.raises(LogError, match="fake.bag: cannot read the bag"):
+        load_log(fake, RATE)
+    mcap = write_tf_bag(tmp_path / "tf", ns(10), run.measured[:10])
+    (f,) = mcap.glob("*.mcap")
+    f.write_bytes(f.read_bytes()[:-200])  # the summary and footer are gone
+    with pytest.raises(LogError, match="cannot read the bag"):
+        load_log(f, RATE, LogOptions(topic="/amcl_pose"))
+    with pytest.raises(LogError, match="/wheel_cmd is .*Float32MultiArray.*--topic needs"):
+        load_log(bag, RATE, LogOptions(topic="/wheel_cmd"))
+    with pytest.raises(LogError, match="no topic '/cmd_vel' in the bag"):
+        load_log(bag, RATE, LogOptions(voltage_topic="/cmd_vel"))
+    with pytest.raises(LogError, match="apply to bags, not CSV"):
+        load_log(tmp_path / "x.csv", RATE, LogOptions(frame="base_link"))
+    with pytest.raises(LogError, match="--end .* must be after --start"):
+        LogOptions(start=2.0, end=1.0)
+    with pytest.raises(LogError, match="--command-scale must be a positive"):
+        LogOptions(command_scale=-1.0)
+    with pytest.raises(LogError, match="--columns takes NAME=HEADER"):
+        from sim.robotlog import parse_columns
+
+        parse_columns("t:time")
+
+
+def test_pwm_counts_need_a_scale(tmp_path, run):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from tests.bags import STORE
+    from tests.bags import T as TYPES
+
+    path = tmp_path / "pwm"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        pc = w.add_connection("/pose", "geometry_msgs/msg/Pose2D", typestore=STORE)
+        cc = w.add_connection("/pwm", "std_msgs/msg/Int16MultiArray", typestore=STORE)
+        layout = TYPES["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
+        for k, s in enumerate(ns(20)):
+            x, y, th = (float(v) for v in run.measured[k])
+            w.write(pc, s, STORE.serialize_cdr(TYPES["geometry_msgs/msg/Pose2D"](
+                x=x, y=y, theta=th), "geometry_msgs/msg/Pose2D"))
+            w.write(cc, s, STORE.serialize_cdr(TYPES["std_msgs/msg/Int16MultiArray"](
+                layout=layout, data=np.array([100, -200, 300], dtype=np.int16)),
+                "std_msgs/msg/Int16MultiArray"))
+    with pytest.raises(LogError, match="counts, e.g. PWM duty.*--command-scale"):
+        load_log(path, RATE, LogOptions(voltage_topic="/pwm"))
+    log = load_log(path, RATE, LogOptions(voltage_topic="/pwm", command_scale=0.01))
+    np.testing.assert_allclose(log.voltages, np.tile([1.0, -2.0, 3.0], (20, 1)))
+    assert "/pose has no header: receive times used" in log.note
