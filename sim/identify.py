@@ -148,8 +148,11 @@ class IdentifyResult:
     against a closed-loop log with a fixed set point, what the plots show (else None);
     noise: estimated camera noise (σ_p [m], σ_θ [rad]); start: the fitted start pose
     (the first row less its noise); config: the config with the
-    fitted values; predicted / predicted_initial: the simulated camera signal;
-    voltages: the voltages replayed (logged, or recomputed from the controller).
+    fitted values; predicted / predicted_initial: the simulated camera signal (the
+    rows of the fitted parts one after the other, as many as ``samples``);
+    voltages: the voltages replayed (logged, or recomputed from the controller);
+    segments: the parts fitted [s of the log as recorded]; notes: on the windows and
+    segments.
     """
 
     fitted: dict[str, Estimate]
