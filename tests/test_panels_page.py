@@ -158,6 +158,9 @@ def test_the_robot_data_folder_goes_through_the_page(gui, rec, tmp_path):
         with rec.watch():
             panel._read()
         assert shown[-1] is not None and not panel.fit.disabled
+        # the summary of omnituner inspect on upload: this log has poses only
+        assert "Rate 50 Hz" in panel.log_note.content
+        assert "not: motor.alpha,motor.beta: poses only" in panel.log_note.content
         with rec.watch(*panel.fit_keys.values()):
             for box in panel.fit_keys.values():
                 box.value = False
