@@ -373,6 +373,9 @@ def _targets(rec: _Recorded, opts: LogOptions, first: int, tk: np.ndarray, T_ns:
              notes: list[str]) -> np.ndarray | None:
     """The set points per sample: logged ones held, or ``--step-target``, or None."""
     if len(rec.tgt_t):
+        if opts.step_target is not None:
+            raise LogError(f"{rec.source}: --step-target given, but the log holds its own set "
+                           "points: leave one out")
         tv = np.frombuffer(rec.tgt_v, dtype=float).reshape(-1, 3)
         target, tnote = _hold(rec.tgt_t, [tuple(r) for r in tv], 0, first, tk, T_ns,
                               "set points", rec.source, "set points")

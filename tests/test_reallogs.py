@@ -249,6 +249,10 @@ def test_bad_and_hostile_bags_fail_in_one_line(tmp_path, run):
         load_log(bag, RATE, LogOptions(voltage_topic="/cmd_vel"))
     with pytest.raises(LogError, match="apply to bags, not CSV"):
         load_log(tmp_path / "x.csv", RATE, LogOptions(frame="base_link"))
+    both = tmp_path / "both.csv"
+    both.write_text(to_csv(step_log(run)))
+    with pytest.raises(LogError, match="--step-target given, but the log holds its own set"):
+        load_log(both, RATE, LogOptions(step_target=(1.0, 0.0, 0.0)))
     with pytest.raises(LogError, match="--end .* must be after --start"):
         LogOptions(start=2.0, end=1.0)
     with pytest.raises(LogError, match="--command-scale must be a positive"):
