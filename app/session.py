@@ -272,7 +272,9 @@ class TuningSession:
             self.analysis = AnalysisPanel(gui, self.build_config, self.page,
                                           self.offload, name=f"analysis-{cid}")
             self.frequency = FrequencyPanel(gui, self.build_config, self.page,
-                                            self.offload, name=f"frequency-{cid}")
+                                            self.offload, name=f"frequency-{cid}",
+                                            loop=lambda: str(self.analysis.loop.value))
+            self.analysis.loop.on_update(lambda _e: self.frequency.schedule(0.0))
         gui.main_panel.dock_left()
         gui.main_panel.set_width(LEFT_PANEL_WIDTH)
         self.panel.dock_right()

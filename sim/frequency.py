@@ -36,6 +36,7 @@ from .linear import (
     loop_parts,
     loop_transfer,
     position_margins,
+    stable_kp_range,
 )
 
 #: Kp values of the root locus.
@@ -116,12 +117,13 @@ class RootLocus:
                 "poles": [pairs(row) for row in self.poles],
                 "current_kp": self.current_kp, "current": pairs(self.current)}
 
+    #: (lowest, highest) stable Kp, the edges bisected as :func:`analyze` judges them
+    #: (:func:`sim.linear.stable_kp_range`; lowest 0.0: any Kp > 0); None: none stable.
+    stable_range: tuple[float, float] | None = None
+
     def stable_kp(self) -> tuple[float, float] | None:
-        """(lowest, highest) Kp of the locus with every pole inside the unit circle."""
-        ok = np.all(np.abs(self.poles) < 1.0, axis=1)
-        if not ok.any():
-            return None
-        return float(self.kp[ok].min()), float(self.kp[ok].max())
+        """(lowest, highest) stable Kp: :attr:`stable_range`."""
+        return self.stable_range
 
 
 @dataclass(frozen=True)
@@ -129,6 +131,7 @@ class FrequencyViews:
     bode: Bode
     nyquist: Nyquist
     locus: RootLocus
+    loop: str = "position"  # the loop the Bode and Nyquist views are of
 
 
 def margins_of(config: Config) -> LoopMargins:
@@ -195,17 +198,20 @@ def root_locus(config: Config, loop: str = "position", kp_max: float | None = No
     current = np.linalg.eigvals(base + g.kp * parts.Akp[loop])
     poles = np.take_along_axis(poles, np.argsort(-np.abs(poles), axis=1), axis=1)
     current = current[np.argsort(-np.abs(current))]
+    rng = stable_kp_range(config, loop, kp, np.max(np.abs(poles), axis=1), plant=plant)
     return RootLocus(loop=loop, kp=frozen(kp), kd=float(g.kd), poles=frozen(poles, complex),
-                     current_kp=float(g.kp), current=frozen(current, complex))
+                     current_kp=float(g.kp), current=frozen(current, complex),
+                     stable_range=rng)
 
 
 def frequency_views(config: Config, loop: str = "position") -> FrequencyViews:
-    """Bode, Nyquist and root locus at once, from one frequency response: the loop
-    transfer is built once, its response drawn and its margins read off
-    (:func:`sim.linear.frequency_margins`, as :func:`sim.linear.position_margins` does)."""
+    """Bode, Nyquist and root locus of ``loop`` at once, from one frequency response: the
+    loop transfer is built once, its response drawn and its margins read off
+    (:func:`sim.linear.frequency_margins`, as :func:`sim.linear.position_margins` does
+    for the position loop)."""
     import control
 
-    lt = loop_transfer(config)
+    lt = loop_transfer(config, loop)
     omega = frequency_grid(config)
     H = np.asarray(lt(omega), dtype=complex)
     fr = control.frd(H, omega, dt=config.controller.period)
@@ -213,4 +219,5 @@ def frequency_views(config: Config, loop: str = "position") -> FrequencyViews:
     b = bode_from(config, fr, omega, H, m)
     nq = Nyquist(b.omega, frozen(H.real), frozen(H.imag), m)
     return FrequencyViews(bode=b, nyquist=nq,
-                          locus=root_locus(config, loop, plant=discrete_plant(config)))
+                          locus=root_locus(config, loop, plant=discrete_plant(config)),
+                          loop=loop)

@@ -66,9 +66,11 @@ class LoopParts:
 def loop_parts(config: Config, theta: float | None = None,
                open_x: bool = False, alpha_scale: float = 1.0,
                latency: int | None = None,
-               plant: tuple[np.ndarray, np.ndarray] | None = None) -> LoopParts:
+               plant: tuple[np.ndarray, np.ndarray] | None = None,
+               open_theta: bool = False) -> LoopParts:
     """The closed-loop matrix split by gain. ``open_x`` leaves the world-x position
-    feedback out (for the loop transfer of :func:`loop_transfer`). ``alpha_scale``
+    feedback out, ``open_theta`` the heading feedback (for the loop transfers of
+    :func:`loop_transfer`). ``alpha_scale``
     scales the plant's motor gain (the ZOH input matrix is linear in α) while the
     controller keeps the configured one; ``latency`` replaces the camera latency;
     ``plant`` is :func:`discrete_plant`'s (Ad, Bd_in) at ``theta`` when already known."""
@@ -112,7 +114,8 @@ def loop_parts(config: Config, theta: float | None = None,
 
     pos_axes = (1,) if open_x else (0, 1)
     Akp, Akd = {}, {}
-    for loop, axes in (("position", pos_axes), ("heading", (2,))):
+    head_axes: tuple[int, ...] = () if open_theta else (2,)
+    for loop, axes in (("position", pos_axes), ("heading", head_axes)):
         E = gain_matrix(axes)
         Gp = M_map @ Rt @ E  # U per unit kp of this loop, from -z (deviation)
         Mp = np.zeros((n, n))
@@ -201,8 +204,9 @@ DELAY_SEARCH_MAX = 30
 
 @dataclass(frozen=True)
 class LoopTransfer:
-    """The world-x position loop broken at the world-x component of F (the other loops
-    closed): L(z) = K(z) C (zI - A)⁻¹ B_in, K the PD ``kp + kd (1 - z⁻¹)/T``."""
+    """The world-x position loop broken at the world-x component of F (or the heading
+    loop broken at the torque command; the other loops closed):
+    L(z) = K(z) C (zI - A)⁻¹ B_in, K the PD ``kp + kd (1 - z⁻¹)/T``."""
 
     A: np.ndarray
     B_in: np.ndarray  # (n, 1)
@@ -225,23 +229,30 @@ class LoopTransfer:
         return out.reshape(np.shape(omega)) if np.ndim(omega) else out[0]
 
 
-def loop_transfer(config: Config) -> LoopTransfer:
-    """The position loop's transfer, broken at world-x F (see :class:`LoopTransfer`)."""
+def loop_transfer(config: Config, loop: str = "position") -> LoopTransfer:
+    """``loop``'s transfer (see :class:`LoopTransfer`): the position loop broken at
+    world-x F, or the heading loop broken at its torque command."""
+    if loop not in ("position", "heading"):
+        raise ConfigError(f"loop must be position or heading (got {loop!r})")
     c = config.controller
-    A = _closed(loop_parts(config, open_x=True), c)
+    heading = loop == "heading"
+    A = _closed(loop_parts(config, open_x=not heading, open_theta=heading), c)
     n = A.shape[0]
     theta = config.step.target[2]
     _, Bd_in = discrete_plant(config, theta)
     r = config.robot
     M_map = mapping_matrix(r.wheel_angles_deg, r.L, c.mapping)
     ct, st = math.cos(theta), math.sin(theta)
-    w_body = M_map @ np.array([ct, -st, 0.0])  # U per volt of world-x F
+    # U per volt of world-x F, or of the heading command (θ's row of R(θ) is (0, 0, 1))
+    w_body = M_map @ (np.array([0.0, 0.0, 1.0]) if heading else np.array([ct, -st, 0.0]))
     B_in = np.zeros((n, 1))
     B_in[:6, 0] = Bd_in @ w_body
     lat = config.plant.camera_latency
     C = np.zeros((1, n))
-    C[0, 0 if lat == 0 else 6 + 3 * (lat - 1)] = 1.0  # the camera's x: z_k
-    return LoopTransfer(A, B_in, C, c.position.kp, c.position.kd, c.period)
+    axis = 2 if heading else 0
+    C[0, axis if lat == 0 else 6 + 3 * (lat - 1) + axis] = 1.0  # the camera's x or θ: z_k
+    g = getattr(c, loop)
+    return LoopTransfer(A, B_in, C, g.kp, g.kd, c.period)
 
 
 def position_loop(config: Config):
@@ -367,6 +378,19 @@ def spectral_radius(config: Config, alpha_scale: float = 1.0, latency: int | Non
         config, alpha_scale=alpha_scale, latency=latency, plant=plant)))))
 
 
+def gains_radius(config: Config, gains: dict[str, float]) -> float:
+    """:func:`spectral_radius` with ``gains`` (``"position.kp"``, ``"heading.kd"``, ...;
+    limits ignored: the linear loop has none) in place of the config's."""
+    parts = loop_parts(config)
+    A = parts.A0.copy()
+    for loop in ("position", "heading"):
+        g = getattr(config.controller, loop)
+        kp = gains.get(f"{loop}.kp", g.kp)
+        kd = gains.get(f"{loop}.kd", g.kd)
+        A += kp * parts.Akp[loop] + kd * parts.Akd[loop]
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
 def motor_gain_margin(config: Config, search_max: float = MOTOR_GAIN_SEARCH_MAX,
                       tol: float = 1e-4) -> float | None:
     """The factor on motor.alpha (the motor gain: battery voltage, motor spread) at which
@@ -474,6 +498,96 @@ def stability_map(config: Config, loop: str = "position", kp_max: float | None =
          + kd[:, None, None, None] * parts.Akd[loop][None, None])
     radius = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
     return StabilityMap(loop, kp, kd, radius)
+
+
+@dataclass(frozen=True)
+class GridMargins:
+    """The sampled closed loop's margins over a (kd rows, kp columns) grid of one loop's
+    gains: ``delay`` [frames] extra camera latency still stable (NaN: unstable as set;
+    ``max_frames`` stands for "at least that many"), ``motor`` [-] the first factor on
+    motor.alpha of ``scales`` that is unstable (the margin is below it; inf: none of
+    them is; NaN: unstable as set)."""
+
+    delay: np.ndarray  # (m, n)
+    motor: np.ndarray  # (m, n)
+
+
+def _grid_radius(config: Config, loop: str, KP: np.ndarray, KD: np.ndarray,
+                 alpha_scale: float = 1.0, latency: int | None = None,
+                 plant: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    parts = loop_parts(config, alpha_scale=alpha_scale, latency=latency, plant=plant)
+    c = config.controller
+    other = "heading" if loop == "position" else "position"
+    og = getattr(c, other)
+    base = parts.A0 + og.kp * parts.Akp[other] + og.kd * parts.Akd[other]
+    A = (base[None] + KP.ravel()[:, None, None] * parts.Akp[loop][None]
+         + KD.ravel()[:, None, None] * parts.Akd[loop][None])
+    return np.max(np.abs(np.linalg.eigvals(A)), axis=-1).reshape(KP.shape)
+
+
+def grid_margins(config: Config, loop: str, KP: np.ndarray, KD: np.ndarray,
+                 max_frames: int = 2, scales: tuple[float, ...] = (1.5, 2.0)
+                 ) -> GridMargins:
+    """:class:`GridMargins` of ``loop`` at the gains ``KP``, ``KD`` (equal shapes), as
+    :func:`delay_margin_frames` and :func:`motor_gain_margin` judge them (spectral
+    radius < 1), on a coarse ladder: one batched eigenvalue call per rung."""
+    plant = discrete_plant(config)
+    stable = _grid_radius(config, loop, KP, KD, plant=plant) < 1.0
+    lat = config.plant.camera_latency
+    delay = np.where(stable, float(max_frames), np.nan)
+    for extra in range(max_frames, 0, -1):  # the first unstable rung wins: go downwards
+        bad = _grid_radius(config, loop, KP, KD, latency=lat + extra, plant=plant) >= 1.0
+        delay = np.where(stable & bad, float(extra - 1), delay)
+    motor = np.where(stable, np.inf, np.nan)
+    for k in sorted(scales, reverse=True):
+        bad = _grid_radius(config, loop, KP, KD, alpha_scale=k, plant=plant) >= 1.0
+        motor = np.where(stable & bad, k, motor)
+    return GridMargins(delay, motor)
+
+
+#: Relative width to which :func:`stable_kp_range` bisects an edge of the stable range.
+KP_EDGE_TOL = 1e-4
+
+
+def stable_kp_range(config: Config, loop: str, kp: np.ndarray, radius: np.ndarray,
+                    plant: tuple[np.ndarray, np.ndarray] | None = None,
+                    tol: float = KP_EDGE_TOL) -> tuple[float, float] | None:
+    """The (lowest, highest) Kp of ``loop`` (its Kd and the other loop's gains as
+    configured) at which the sampled closed loop is stable, spectral radius < 1 as in
+    :func:`analyze`: the edges of the stable points of the grid ``kp`` (whose radii are
+    ``radius``) bisected to ``tol`` on the same closed-loop matrix. None when no grid
+    point is stable. A lowest Kp of 0.0 means every Kp above 0 (to ``tol``) is stable.
+    """
+    ok = np.asarray(radius) < 1.0
+    if not ok.any():
+        return None
+    parts = loop_parts(config, plant=plant)
+    c = config.controller
+    other = "heading" if loop == "position" else "position"
+    og, g = getattr(c, other), getattr(c, loop)
+    base = (parts.A0 + og.kp * parts.Akp[other] + og.kd * parts.Akd[other]
+            + g.kd * parts.Akd[loop])
+
+    def stable(k: float) -> bool:
+        return float(np.max(np.abs(np.linalg.eigvals(base + k * parts.Akp[loop])))) < 1.0
+
+    def edge(inside: float, outside: float) -> float:
+        scale = max(abs(inside), abs(outside))
+        while abs(outside - inside) > tol * scale:
+            mid = 0.5 * (inside + outside)
+            if stable(mid):
+                inside = mid
+            else:
+                outside = mid
+        return inside
+
+    idx = np.nonzero(ok)[0]
+    i_lo, i_hi = int(idx[0]), int(idx[-1])
+    lo = float(kp[i_lo]) if i_lo == 0 else edge(float(kp[i_lo]), float(kp[i_lo - 1]))
+    hi = float(kp[i_hi]) if i_hi == len(kp) - 1 else edge(float(kp[i_hi]), float(kp[i_hi + 1]))
+    if i_lo > 0 and lo <= tol * float(kp[i_lo]) * 2:
+        lo = 0.0  # stable as soon as Kp > 0
+    return lo, hi
 
 
 def linear_step(config: Config) -> tuple[np.ndarray, np.ndarray]:

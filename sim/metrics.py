@@ -10,14 +10,23 @@ Per axis: ``rise_time`` (10-90 %) [s], ``settling_time`` (2 % band) [s],
 ``overshoot_pct`` [%], ``peak`` (the value of the axis at its largest excursion, in
 the axis unit), ``steady_state_error`` (r - y at the end, axis unit). An axis whose
 set point does not move reports ``coupling``, its peak deviation from the start, in
-place of rise, settling and overshoot. ``status`` is ``ok``, ``no step``,
-``did not rise``, ``did not settle`` or ``unstable``; none of them raises.
+place of rise, settling and overshoot. ``status`` is a :class:`Status`: ``ok``,
+``no step``, ``did not rise``, ``did not settle`` (not settled in the window) or
+``unstable`` (growing or diverged); none of them raises.
+
+A residual oscillation in the last quarter of the run is judged by its envelope: one
+that grows (at least the previous quarter's amplitude) is unstable; one that still
+decays, only slowly, is unstable by the trace alone but *not settled in the window*
+when the sampled closed loop linearized at the target is stable (``linear_stable``,
+:func:`sim.simulate.linear_verdict`): a slow decaying wobble is no instability.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -36,6 +45,40 @@ WIGGLE_FLOOR = {"x": 2e-3, "y": 2e-3, "theta": 2e-3}  # [m], [m], [rad]
 #: An error still oscillating in the last quarter of the run with at least this much of
 #: the previous quarter's amplitude is not decaying: unstable or a limit cycle.
 DECAY_RATIO = 0.7
+#: ... and one with at least this much of it is growing (or a limit cycle): unstable
+#: whatever the linearized loop says.
+GROWTH_RATIO = 1.0
+
+
+class Status(StrEnum):
+    """A run's verdict on one axis, compared as its string. :attr:`rank` orders them
+    from best to worst, the one ranking every worst case uses."""
+
+    NO_STEP = "no step"
+    OK = "ok"
+    NOT_SETTLED = "did not settle"  # not settled in the window (stable, or still decaying)
+    NOT_RISEN = "did not rise"
+    UNSTABLE = "unstable"  # the error grows or diverged
+
+    @property
+    def rank(self) -> int:
+        return _RANK[self]
+
+
+_RANK = {s: i for i, s in enumerate(Status)}
+
+
+def status_rank(status: str) -> int:
+    """:attr:`Status.rank` of a status string (an unknown one ranks as ``ok``)."""
+    try:
+        return Status(status).rank
+    except ValueError:
+        return Status.OK.rank
+
+
+def worst_status(statuses: Iterable[str]) -> Status:
+    """The most severe of ``statuses`` (``no step`` when there are none)."""
+    return max((Status(s) for s in statuses), key=status_rank, default=Status.NO_STEP)
 
 
 @dataclass(frozen=True)
@@ -65,18 +108,26 @@ def oscillation_tol(step, noise: float = 0.0, axis: str = "x"):
     return np.maximum(np.maximum(SETTLE * np.abs(step), WIGGLE_FLOOR[axis]), 4.0 * noise)
 
 
-def _diverging(e: np.ndarray, tol: float) -> bool:
-    """True when the error of the last quarter keeps oscillating without decaying."""
+#: What the last quarter of a run shows (:func:`_oscillation`).
+CALM, DECAYING, GROWING = 0, 1, 2
+
+
+def _oscillation(e: np.ndarray, tol: float) -> int:
+    """CALM, or an error still oscillating in the last quarter: DECAYING (slowly: it
+    keeps at least DECAY_RATIO of the previous quarter's amplitude) or GROWING."""
     n = len(e)
     if n < 8:
-        return False
+        return CALM
     q = n // 4
     last, before = e[-q:], e[-2 * q:-q]
     amp_last = float(np.max(np.abs(last)))
     if amp_last <= tol:
-        return False
+        return CALM
     crossings = int(np.count_nonzero(np.diff(np.signbit(e[-2 * q:]))))
-    return crossings >= 2 and amp_last >= DECAY_RATIO * float(np.max(np.abs(before)))
+    amp_before = float(np.max(np.abs(before)))
+    if crossings < 2 or amp_last < DECAY_RATIO * amp_before:
+        return CALM
+    return GROWING if amp_last >= GROWTH_RATIO * amp_before else DECAYING
 
 
 def effective_target(axis: str, y0: float, r: float) -> float:
@@ -87,42 +138,47 @@ def effective_target(axis: str, y0: float, r: float) -> float:
 
 
 def axis_metrics(t: np.ndarray, y: np.ndarray, y0: float, r: float, axis: str = "x",
-                 noise: float = 0.0) -> AxisMetrics:
-    """Metrics of one trace ``y`` (samples at times ``t``) stepping from ``y0`` to ``r``."""
+                 noise: float = 0.0, linear_stable: bool | None = None) -> AxisMetrics:
+    """Metrics of one trace ``y`` (samples at times ``t``) stepping from ``y0`` to ``r``;
+    ``linear_stable``: the linearized loop's verdict where it applies (None: unknown)."""
     import control  # python-control is only needed here
 
     r = effective_target(axis, y0, r)
     y = np.asarray(y, dtype=float)
     step = r - y0
     if not np.all(np.isfinite(y)) or np.max(np.abs(y - r)) > DIVERGED:
-        return AxisMetrics(None, None, None, None, None, None, "unstable")
+        return AxisMetrics(None, None, None, None, None, None, Status.UNSTABLE)
     sse = float(r - y[-1])
-    unstable = _diverging(y - r, oscillation_tol(step, noise, axis))
+    osc = _oscillation(y - r, oscillation_tol(step, noise, axis))
+    unstable = osc == GROWING or (osc == DECAYING and not linear_stable)
     if abs(step) < NO_STEP:
         dev = y - y0
         i = int(np.argmax(np.abs(dev)))
         return AxisMetrics(None, None, None, float(y[i]), sse, float(abs(dev[i])),
-                           "unstable" if unstable else "no step")
+                           Status.UNSTABLE if unstable else
+                           Status.NOT_SETTLED if osc == DECAYING else Status.NO_STEP)
     yn = (y - y0) / step
     i = int(np.argmax(np.abs(yn)))
     peak = float(y[i])
     if np.max(yn) < RISE[1]:
         overshoot = max(0.0, float(np.max(yn)) - 1.0) * 100.0
         return AxisMetrics(None, None, overshoot, peak, sse, None,
-                           "unstable" if unstable else "did not rise")
+                           Status.UNSTABLE if unstable else Status.NOT_RISEN)
     info = control.step_info(yn, timepts=t, final_output=1.0,
                              SettlingTimeThreshold=SETTLE, RiseTimeLimits=RISE)
     settling = _none(info["SettlingTime"])
-    status = "unstable" if unstable else ("ok" if settling is not None else "did not settle")
+    status = (Status.UNSTABLE if unstable
+              else Status.OK if settling is not None else Status.NOT_SETTLED)
     return AxisMetrics(_none(info["RiseTime"]), settling, float(info["Overshoot"]), peak, sse,
                        None, status)
 
 
 def pose_metrics(t: np.ndarray, pose: np.ndarray, start, target,
-                 noise: tuple[float, float] = (0.0, 0.0)) -> dict[str, AxisMetrics]:
+                 noise: tuple[float, float] = (0.0, 0.0),
+                 linear_stable: bool | None = None) -> dict[str, AxisMetrics]:
     """:func:`axis_metrics` for x, y and θ of a (samples, 3) pose trace."""
     noises = (noise[0], noise[0], noise[1])
-    return {a: axis_metrics(t, pose[:, j], start[j], target[j], a, noises[j])
+    return {a: axis_metrics(t, pose[:, j], start[j], target[j], a, noises[j], linear_stable)
             for j, a in enumerate(AXES)}
 
 
@@ -136,10 +192,11 @@ def _first_index(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
-                       noise: float = 0.0) -> dict[str, np.ndarray]:
+                       noise: float = 0.0, linear_stable=None) -> dict[str, np.ndarray]:
     """The numbers of :func:`axis_metrics` for a batch ``y`` of shape (n_batch, samples).
 
-    ``y0`` and ``r`` are scalars or arrays of shape (n_batch,). Returns arrays of shape
+    ``y0`` and ``r`` are scalars or arrays of shape (n_batch,); ``linear_stable`` None
+    or a bool array of shape (n_batch,), as :func:`axis_metrics`. Returns arrays of shape
     (n_batch,): NaN where the single version gives None, and ``status`` as an array of
     strings.
     """
@@ -179,14 +236,20 @@ def batch_axis_metrics(t: np.ndarray, y: np.ndarray, y0, r, axis: str = "x",
             amp_last = np.max(np.abs(err[:, -q:]), axis=1)
             amp_before = np.max(np.abs(err[:, -2 * q:-q]), axis=1)
             crossings = np.count_nonzero(np.diff(np.signbit(err[:, -2 * q:]), axis=1), axis=1)
-            osc = (amp_last > tol) & (crossings >= 2) & (amp_last >= DECAY_RATIO * amp_before)
+            wobble = (amp_last > tol) & (crossings >= 2) & (amp_last >= DECAY_RATIO * amp_before)
+            osc = wobble
+            if linear_stable is not None:
+                lin = np.broadcast_to(np.asarray(linear_stable, dtype=bool), (n_batch,))
+                osc = wobble & (~lin | (amp_last >= GROWTH_RATIO * amp_before))
         else:
-            osc = np.zeros(n_batch, dtype=bool)
+            wobble = osc = np.zeros(n_batch, dtype=bool)
     unstable = diverged | osc
-    status = np.where(no_step, "no step",
-                      np.where(~rose, "did not rise",
-                               np.where(np.isnan(settling), "did not settle", "ok")))
-    status = np.where(unstable, "unstable", status).astype(object)
+    no_step_status = np.where(wobble, Status.NOT_SETTLED.value, Status.NO_STEP.value)
+    status = np.where(no_step, no_step_status,
+                      np.where(~rose, Status.NOT_RISEN.value,
+                               np.where(np.isnan(settling), Status.NOT_SETTLED.value,
+                                        Status.OK.value)))
+    status = np.where(unstable, Status.UNSTABLE.value, status).astype(object)
     step_rows = ~no_step & ~diverged
     return {
         "rise_time": np.where(step_rows & rose, rise, nan),

@@ -5,6 +5,12 @@ uses, :func:`sim.tuning.loop_config`) with that cell's gains: on the nominal pla
 the worst case over the samples of an uncertainty box (:mod:`sim.robust`). The grid
 spans the gain limits of :mod:`sim.limits` unless narrowed. The linear stability map
 of :mod:`sim.linear` is a different thing: eigenvalues of the linearized loop.
+
+Each cell also carries the linearized loop's margins at its gains
+(:func:`sim.linear.grid_margins`): how many extra frames of camera latency and what
+factor on the motor gain it tolerates. A cell with less than :data:`SMALL_DELAY_FRAMES`
+or :data:`SMALL_MOTOR_GAIN` is *fragile*: a real camera's jitter or a battery's voltage
+makes it unstable, so it is ranked after the sturdy cells and marked.
 """
 
 from __future__ import annotations
@@ -18,11 +24,16 @@ import numpy as np
 from .config import Config
 from .errors import ConfigError
 from .limits import gain_limits
+from .linear import grid_margins
 from .robust import Box, Sampled
 from .tuning import LOOPS, Specs, evaluate, loop_config
 
 DEFAULT_N = 40
 MIN_N, MAX_N = 2, 400
+#: A cell that loses stability with one more frame of camera latency is fragile [frames].
+SMALL_DELAY_FRAMES = 1
+#: ... as is one that loses it with the motor gain (motor.alpha) 1.5 times as high [-].
+SMALL_MOTOR_GAIN = 1.5
 
 
 @dataclass(frozen=True)
@@ -30,7 +41,9 @@ class PerfMap:
     """Metrics on the grid ``kd`` (rows) x ``kp`` (columns); NaN where not reached.
 
     rise_time [s], overshoot_pct [%], settling_time [s] are the loop's worst axis (and
-    with a box the worst sample); ``stable`` is every sample stable."""
+    with a box the worst sample); ``stable`` is every sample stable; ``delay_margin``
+    [frames] and ``motor_margin`` [-] are the nominal linearized loop's
+    (:class:`sim.linear.GridMargins`), NaN where it is unstable."""
 
     loop: str
     kp: np.ndarray  # (n,) [V/m] or [V/rad]
@@ -43,6 +56,19 @@ class PerfMap:
     current: tuple[float, float]  # the config's (kp, kd) of the loop
     samples: int  # 1 for the nominal map
     model: str
+    delay_margin: np.ndarray | None = None  # (m, n) [frames]
+    motor_margin: np.ndarray | None = None  # (m, n) [-]
+
+    @property
+    def fragile(self) -> np.ndarray:
+        """Stable cells whose delay or motor-gain margin is small (see the module)."""
+        if self.delay_margin is None or self.motor_margin is None:
+            return np.zeros(self.stable.shape, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            small = ((self.delay_margin < SMALL_DELAY_FRAMES)
+                     | (self.motor_margin <= SMALL_MOTOR_GAIN)
+                     | np.isnan(self.delay_margin))
+        return self.stable & small
 
     @property
     def meets(self) -> np.ndarray:
@@ -75,7 +101,12 @@ class PerfMap:
                           "overshoot_pct": self.specs.overshoot_pct,
                           "settling_time": self.specs.settling_time},
                 "current": {"kp": self.current[0], "kd": self.current[1]},
-                "samples": self.samples, "model": self.model}
+                "samples": self.samples, "model": self.model,
+                "delay_margin_frames": None if self.delay_margin is None
+                else grid(self.delay_margin),
+                "motor_gain_margin": None if self.motor_margin is None
+                else grid(self.motor_margin),
+                "fragile": self.fragile.tolist()}
 
 
 def _span(name: str, given: tuple[float, float] | None, lim) -> tuple[float, float]:
@@ -116,7 +147,10 @@ def performance_map(config: Config, loop: str = "position", n: int = DEFAULT_N,
         return np.array([np.nan if m[key] is None else m[key] for m in res]).reshape(KP.shape)
 
     g = getattr(config.controller, loop)
+    margins = grid_margins(loop_config(config, loop), loop, KP, KD,
+                           max_frames=SMALL_DELAY_FRAMES + 1,  # shows 0, 1 or ≥ 2
+                           scales=(SMALL_MOTOR_GAIN, 2.0 * SMALL_MOTOR_GAIN))
     return PerfMap(loop, kp, kd, col("rise_time"), col("overshoot_pct"), col("settling_time"),
                    np.array([m["stable"] for m in res]).reshape(KP.shape), specs,
                    (g.kp, g.kd), len(sampled), "paper" if config.plant.model == "paper"
-                   else "exact")
+                   else "exact", margins.delay, margins.motor)

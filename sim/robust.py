@@ -31,9 +31,9 @@ from .config import Config, override_keys
 from .controller import PDController
 from .errors import ConfigError
 from .executors import SerialExecutor
-from .metrics import AXES, AxisMetrics, batch_axis_metrics
+from .metrics import AXES, AxisMetrics, worst_status
 from .plants import PARAM_KEYS, ModelPlant, TractionPlant, rk4_steps
-from .simulate import BATCH_KEYS, Camera, _run, check_budget
+from .simulate import BATCH_KEYS, Camera, _run, batch_member, check_budget, settle_batch
 
 #: A box of more keys than this is sampled by the Latin hypercube only (2^6 = 64 corners).
 MAX_CORNER_KEYS = 6
@@ -50,7 +50,6 @@ MAX_SAMPLES = 1_000_000
 #: Percentiles of the inner envelope band [%].
 BAND = (10.0, 90.0)
 
-_STATUS_RANK = {"no step": 0, "ok": 1, "did not settle": 2, "did not rise": 3, "unstable": 4}
 
 
 # --- the box -------------------------------------------------------------------------
@@ -412,10 +411,8 @@ def run_chunk(chunk: Chunk) -> RowsResult:
     noise_pos = _stack([c.plant.camera_noise_pos for c in configs])
     noise_head = _stack([c.plant.camera_noise_heading for c in configs])
     noises = (noise_pos, noise_pos, noise_head)
-    metrics = {a: batch_axis_metrics(t, pose[:, :, j], base.step.start[j], base.step.target[j],
-                                     a, noises[j])
-               for j, a in enumerate(AXES)}
-    stable = np.all([metrics[a]["status"] != "unstable" for a in AXES], axis=0)
+    metrics, stable = settle_batch(t, pose, base.step.start, base.step.target, noises,
+                                   lambda i: batch_member(configs[i], gains, i))
     return RowsResult(t=t, metrics=metrics, stable=stable,
                       pose=pose if chunk.keep_pose else None, model=model)
 
@@ -604,7 +601,7 @@ def worst_axis(ms: Sequence[AxisMetrics]) -> AxisMetrics:
         vals = [v for v in vals if v is not None]
         return max(vals) if vals else None
 
-    status = max((m.status for m in ms), key=lambda s: _STATUS_RANK.get(s, 0))
+    status = worst_status(m.status for m in ms)
     over = [(m.overshoot_pct if m.overshoot_pct is not None else -1.0,
              m.coupling if m.coupling is not None else -1.0) for m in ms]
     i = max(range(len(ms)), key=lambda j: over[j])

@@ -11,7 +11,7 @@ Both use the same controller and model code.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -20,7 +20,7 @@ from ._backend import VECTOR, Backend, frozen
 from .config import Config
 from .controller import PDController
 from .errors import BudgetError, ConfigError
-from .metrics import AXES, AxisMetrics, batch_axis_metrics, pose_metrics
+from .metrics import AXES, AxisMetrics, Status, batch_axis_metrics, pose_metrics
 from .plants import (
     PARAM_KEYS,
     TRACTION_PARAM_KEYS,
@@ -40,7 +40,8 @@ class SimResult:
     t: (K+1,) control sample times [s]; pose: (K+1, 3) true (x [m], y [m], θ [rad]);
     velocity: (K+1, 3) world (ẋ, ẏ, θ̇); measured: (K+1, 3) what the camera reported;
     u: (K+1, N) wheel voltages [V] computed at each sample (held until the next);
-    metrics: per axis; stable: no axis diverged or kept oscillating;
+    metrics: per axis; stable: no axis diverged or kept oscillating (a slowly decaying
+    wobble counts as stable, not settled, where the linearized loop is stable);
     traction: the wheels' speeds, forces, loads and slip with ``plant.traction`` on
     (None when it is off).
     """
@@ -55,6 +56,30 @@ class SimResult:
     config: Config
     open_loop: bool = False
     traction: TractionTrace | None = None
+
+    @property
+    def verdict(self) -> Status:
+        """The run's status: UNSTABLE (an axis grows or diverged), NOT_SETTLED (stable
+        but some axis did not rise or settle within the window) or OK."""
+        if not self.stable:
+            return Status.UNSTABLE
+        if any(m.status in (Status.NOT_SETTLED, Status.NOT_RISEN)
+               for m in self.metrics.values()):
+            return Status.NOT_SETTLED
+        return Status.OK
+
+    def verdict_text(self) -> str:
+        """``stable``, ``stable, not settled within 3 s (theta)`` or ``UNSTABLE (x, y)``."""
+        v = self.verdict
+        if v == Status.UNSTABLE:
+            bad = [a for a, m in self.metrics.items() if m.status == Status.UNSTABLE]
+            return f"UNSTABLE ({', '.join(bad)})"
+        if v == Status.NOT_SETTLED:
+            slow = [a for a, m in self.metrics.items()
+                    if m.status in (Status.NOT_SETTLED, Status.NOT_RISEN)]
+            return (f"stable, not settled within the {self.config.step.duration:g} s window "
+                    f"({', '.join(slow)})")
+        return "stable"
 
     @property
     def slip_summary(self) -> str | None:
@@ -73,6 +98,7 @@ class SimResult:
             "u": clean(self.u),
             "metrics": {a: m.to_dict() for a, m in self.metrics.items()},
             "stable": self.stable,
+            "verdict": str(self.verdict),
         }
         if self.traction is not None:
             out["slip"] = self.traction.summary()
@@ -147,6 +173,73 @@ def check_budget(config: Config, model: str | None = None) -> None:
         f"{per}; lower one of them")
 
 
+def linear_applies(config: Config) -> bool:
+    """Whether the sampled closed loop of :mod:`sim.linear` describes ``config``'s plant
+    near the target: the exact, paper and pymunk models, without the roller ripple (a
+    rotation-dependent wheel gain) or traction (wheel loads and slip)."""
+    p = config.plant
+    return not (p.roller_ripple or p.traction)
+
+
+def linear_verdict(config: Config, gains: dict[str, float] | None = None) -> bool | None:
+    """The linearized loop's stability at ``config``'s target (spectral radius < 1) with
+    ``gains`` (keys of :data:`BATCH_KEYS`) in place of the config's, or None where
+    :func:`linear_applies` says it does not describe the plant."""
+    if not linear_applies(config):
+        return None
+    from .linear import gains_radius  # the loop's matrices, only when needed
+
+    return gains_radius(config, gains or {}) < 1.0
+
+
+def member_verdicts(unstable: np.ndarray, member) -> np.ndarray | None:
+    """:func:`linear_verdict` of each batch member flagged unstable by its trace
+    (``member(i)`` is member i's config), True elsewhere; None when no member is
+    flagged or the linear loop applies to none of them."""
+    rows = np.nonzero(unstable)[0]
+    if len(rows) == 0:
+        return None
+    out = np.ones(len(unstable), dtype=bool)
+    known = False
+    for i in rows:
+        v = linear_verdict(*member(int(i)))
+        out[i] = bool(v)
+        known = known or v is not None
+    return out if known else None
+
+
+def settle_batch(t: np.ndarray, pose: np.ndarray, start, targets, noises, member
+                 ) -> tuple[dict[str, dict[str, np.ndarray]], np.ndarray]:
+    """Batch metrics of ``pose`` (n_batch, K+1, 3), an oscillating member judged with the
+    linearized loop (:func:`member_verdicts`), and which members are stable."""
+    metrics = {a: batch_axis_metrics(t, pose[:, :, j], start[j], targets[j], a, noises[j])
+               for j, a in enumerate(AXES)}
+    flagged = np.any([metrics[a]["status"] == Status.UNSTABLE.value for a in AXES], axis=0)
+    verdicts = member_verdicts(flagged, member)
+    if verdicts is not None:
+        metrics = {a: batch_axis_metrics(t, pose[:, :, j], start[j], targets[j], a, noises[j],
+                                         verdicts)
+                   for j, a in enumerate(AXES)}
+    stable = np.all([metrics[a]["status"] != Status.UNSTABLE.value for a in AXES], axis=0)
+    return metrics, stable
+
+
+def batch_member(config: Config, gains: dict[str, np.ndarray], i: int,
+                 targets: np.ndarray | None = None,
+                 params: dict[str, np.ndarray] | None = None
+                 ) -> tuple[Config, dict[str, float]]:
+    """Member ``i`` of a batch: its config (target and plant constants) and its gains
+    (keys of :data:`BATCH_KEYS`; kept apart: a batch may go past the sliders' ranges,
+    which a config refuses)."""
+    out = config
+    if targets is not None:
+        x, y, th = (float(v) for v in targets[i])
+        out = replace(out, step=replace(out.step, target=(x, y, th)))
+    if params:
+        out = member_config(out, params, i)
+    return out, {k: float(v[i]) for k, v in gains.items()}
+
+
 def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> SimResult:
     """The step response of ``config`` on its plant (``config.plant.model``).
 
@@ -177,8 +270,14 @@ def simulate(config: Config, open_loop_voltages: list[float] | None = None) -> S
         trace = plant.trace()
     pose = np.array(poses)
     p = config.plant
-    metrics = pose_metrics(t, pose, config.step.start, config.step.target,
-                           (p.camera_noise_pos, p.camera_noise_heading))
+    noise = (p.camera_noise_pos, p.camera_noise_heading)
+    metrics = pose_metrics(t, pose, config.step.start, config.step.target, noise)
+    if u0 is None and any(m.status == Status.UNSTABLE for m in metrics.values()):
+        # an oscillation in the window: growing, or a slow decay the linear loop explains
+        verdict = linear_verdict(config)
+        if verdict is not None:
+            metrics = pose_metrics(t, pose, config.step.start, config.step.target, noise,
+                                   verdict)
     if u0 is not None:
         stable = bool(np.all(np.isfinite(pose)))
     else:
@@ -300,10 +399,9 @@ def simulate_batch(config: Config, gains: dict[str, Any] | None = None,
     p = config.plant
     noises = (p.camera_noise_pos, p.camera_noise_pos, p.camera_noise_heading)
     target_cols = tgt if tgt is not None else config.step.target
-    metrics = {a: batch_axis_metrics(t, pose[:, :, j], config.step.start[j], target_cols[j],
-                                     a, noises[j])
-               for j, a in enumerate(AXES)}
-    stable = np.all([metrics[a]["status"] != "unstable" for a in AXES], axis=0)
+    metrics, stable = settle_batch(
+        t, pose, config.step.start, target_cols, noises,
+        lambda i: batch_member(config, arrays, i, targets, phys))
     return BatchResult(t=frozen(t), pose=frozen(pose), u=frozen(u), metrics=metrics,
                        stable=stable, model=model)
 

@@ -29,7 +29,7 @@ from ._backend import wrap_angle
 from .config import Config, with_gains
 from .errors import ConfigError
 from .limits import gain_limits
-from .metrics import AxisMetrics, batch_axis_metrics
+from .metrics import AxisMetrics, Status, batch_axis_metrics, worst_status
 from .robust import RobustSample, Sampled, run_rows, samples_of, worst_of
 from .simulate import simulate_batch
 
@@ -70,14 +70,17 @@ class Specs:
             raise ConfigError(f"spec settling_time must be a positive number (got {s!r})")
 
     def violation(self, m: dict[str, Any]) -> float:
-        """0 when every spec is met; grows with how far a trial misses them."""
+        """0 when every spec is met; grows with how far a trial misses them. A trial
+        that did not settle within the window is a miss (never unstable: it is stable)."""
         if not m["stable"] or m["rise_time"] is None:
             return math.inf
         v = max(0.0, m["rise_time"] / self.rise_time - 1.0)
         v += max(0.0, (m["overshoot_pct"] - self.overshoot_pct) / max(self.overshoot_pct, 1.0))
+        s = m["settling_time"]
         if self.settling_time is not None:
-            s = m["settling_time"]
             v += UNSETTLED if s is None else max(0.0, s / self.settling_time - 1.0)
+        elif s is None or m.get("status") == Status.NOT_SETTLED:
+            v += UNSETTLED
         return v
 
 
@@ -193,14 +196,12 @@ def _loop_metrics(metrics: dict[str, dict[str, np.ndarray]], stable: np.ndarray,
             return None if any(math.isnan(v) for v in vals) else max(vals)
 
         ok = bool(stable[i])
+        status = Status.UNSTABLE if not ok else worst_status(statuses)
         out.append({"rise_time": worst("rise_time"), "settling_time": worst("settling_time"),
                     "overshoot_pct": worst("overshoot_pct"), "stable": ok,
-                    "status": "unstable" if not ok else
-                    next((s for s in statuses if s != "ok"), "ok")})
+                    "status": str(Status.OK if status == Status.NO_STEP else status)})
     return out
 
-
-_SEVERITY = {"ok": 0, "no step": 0, "did not settle": 1, "did not rise": 2, "unstable": 3}
 
 
 def worst_case(ms: list[dict[str, Any]]) -> dict[str, Any]:
@@ -215,7 +216,7 @@ def worst_case(ms: list[dict[str, Any]]) -> dict[str, Any]:
     stable = all(m["stable"] for m in ms)
     return {"rise_time": most("rise_time"), "settling_time": most("settling_time"),
             "overshoot_pct": most("overshoot_pct"), "stable": stable,
-            "status": max((m["status"] for m in ms), key=lambda s: _SEVERITY.get(s, 0))}
+            "status": str(worst_status(m["status"] for m in ms))}
 
 
 def evaluate(config: Config, loop: str, kp, kd, sampled: Sampled | None = None

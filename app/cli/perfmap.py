@@ -21,12 +21,13 @@ def _range(text: str | None, flag: str) -> tuple[float, float] | None:
         raise OmnitunerError(f"{flag} must look like LO:HI, e.g. 0:200 (got {text!r})") from None
 
 
-#: Characters of the text map: meets the specs, stable, unstable.
-MEETS, STABLE, UNSTABLE = "#", ".", "x"
+#: Characters of the text map: meets the specs, meets them with a small delay or
+#: motor-gain margin, stable, unstable.
+MEETS, FRAGILE, STABLE, UNSTABLE = "#", "+", ".", "x"
 
 
 def cmd_map(args: argparse.Namespace) -> int:
-    from sim.perfmap import performance_map
+    from sim.perfmap import SMALL_DELAY_FRAMES, SMALL_MOTOR_GAIN, performance_map
 
     config = common.config_from(args)
     specs = common.specs_from(args)
@@ -44,17 +45,21 @@ def cmd_map(args: argparse.Namespace) -> int:
     print(f"{args.loop} loop, {args.n} x {args.n} cells, {kind}, {result.model} model: "
           f"Kp {result.kp[0]:g}..{result.kp[-1]:g} V/{unit} (columns), "
           f"Kd {result.kd[0]:g}..{result.kd[-1]:g} V s/{unit} (rows, top = highest)")
-    meets = result.meets
+    meets, fragile = result.meets, result.fragile
     ci, cj = result.nearest(*result.current)
     for i in range(len(result.kd) - 1, -1, -1):
-        row = "".join("@" if (i, j) == (ci, cj) else MEETS if meets[i, j]
+        row = "".join("@" if (i, j) == (ci, cj)
+                      else (FRAGILE if fragile[i, j] else MEETS) if meets[i, j]
                       else STABLE if result.stable[i, j] else UNSTABLE
                       for j in range(len(result.kp)))
         print(f"{result.kd[i]:8.3g} {row}")
     print(f"{MEETS} meets rise <= {specs.rise_time:g} s and overshoot <= "
-          f"{specs.overshoot_pct:g} %, {STABLE} stable, {UNSTABLE} unstable, @ the current "
+          f"{specs.overshoot_pct:g} %, {FRAGILE} meets them with a small margin (< "
+          f"{SMALL_DELAY_FRAMES} frame of latency or < {SMALL_MOTOR_GAIN:g}x motor gain), "
+          f"{STABLE} stable, {UNSTABLE} unstable, @ the current "
           f"gains (Kp {result.current[0]:g}, Kd {result.current[1]:g})")
-    print(f"{int(meets.sum())} of {meets.size} cells meet the specs")
+    print(f"{int(meets.sum())} of {meets.size} cells meet the specs, "
+          f"{int((meets & ~fragile).sum())} of them with sturdy margins")
     return 0
 
 

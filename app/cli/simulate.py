@@ -81,7 +81,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
               f"{fmt(m.overshoot_pct, ' %'):>10} {fmt(m.peak, ' ' + unit):>9} "
               f"{fmt(m.steady_state_error, ' ' + unit):>10} "
               f"{fmt(m.coupling, ' ' + unit):>9}  {m.status}")
-    print("stable" if result.stable else "UNSTABLE")
+    print(result.verdict_text())
     return 0
 
 

@@ -1,5 +1,6 @@
 """Frequency views on the Analysis tab: Bode (uPlot, log ω), Nyquist and root locus
-(images with axes), all of the sampled position loop (:mod:`sim.frequency`).
+(images with axes), all of the sampled loop chosen as "Loop analysed" on the tab
+(position or heading; :mod:`sim.frequency`).
 
 Computed with the pictures in one picklable job (:func:`frequency_job`), on the panel's
 own worker and in the offload process when there is one, once the settings have rested.
@@ -35,7 +36,7 @@ class FrequencyPictures:
 def frequency_job(config: Config, loop: str = "position") -> FrequencyPictures:
     """The three views and their two images (runs in the offload process)."""
     v = frequency_views(config, loop)
-    return FrequencyPictures(v, nyquist_image(v.nyquist), locus_image(v.locus))
+    return FrequencyPictures(v, nyquist_image(v.nyquist, loop=loop), locus_image(v.locus))
 
 
 class FrequencyPanel:
@@ -43,12 +44,12 @@ class FrequencyPanel:
 
     def __init__(self, gui, build_config: Callable[[], Config],
                  atomic: Callable[[], AbstractContextManager], offload=None,
-                 name: str = "frequency") -> None:
+                 name: str = "frequency", loop: Callable[[], str] = lambda: "position") -> None:
         self._atomic = atomic
         self.closed = False
         blank = np.full((240, 320, 3), 255, np.uint8)
         w = np.array([1.0, 10.0])
-        with gui.add_folder("Frequency response (position loop)"):
+        with gui.add_folder("Frequency response (the loop analysed)"):
             self.note = gui.add_html("<div id='ot-bode'>…</div>")
             mag, phase = self._empty(w)
             self.mag_plot = gui.add_uplot(mag[0], mag[1], title="Bode magnitude |L| [dB]",
@@ -60,7 +61,7 @@ class FrequencyPanel:
             self.nyquist = gui.add_image(blank, format="png")
             self.locus = gui.add_image(blank, format="png")
         self.job = RestedJob(frequency_job, build_config, self._show, self._failed, offload,
-                             name)
+                             name, extra=lambda: (str(loop()),))
 
     @staticmethod
     def _axes(label: str) -> tuple[uplot.Series, ...]:
@@ -75,10 +76,10 @@ class FrequencyPanel:
     def schedule(self, delay: float = FREQUENCY_DELAY) -> None:
         self.job.schedule(delay)
 
-    def _show(self, request: tuple[Config], out: FrequencyPictures) -> None:
+    def _show(self, request: tuple[Config, str], out: FrequencyPictures) -> None:
         if self.closed:
             return
-        (config,) = request
+        config, loop = request
         b = out.views.bode
         m = b.margins
         mag, phase = bode_plots(b)
@@ -86,10 +87,14 @@ class FrequencyPanel:
         def num(v, unit):
             return "–" if v is None else f"{v:.3g} {unit}"
 
-        note = (f'<div id="ot-bode" data-gain-margin-db="{m.gain_margin_db!r}" '
+        where = ("the world-x output of the position PD" if loop == "position"
+                 else "the torque command of the heading PD")
+        sub = "x" if loop == "position" else "θ"
+        note = (f'<div id="ot-bode" data-loop="{loop}" '
+                f'data-gain-margin-db="{m.gain_margin_db!r}" '
                 f'data-phase-margin-deg="{m.phase_margin_deg!r}" style="font-size:0.85em">'
-                "Loop L(z) = K(z) P<sub>x</sub>(z), broken at the world-x output of the "
-                f"position PD, sampled at {config.controller.rate_hz:g} Hz, up to Nyquist "
+                f"{loop.capitalize()} loop L(z) = K(z) P<sub>{sub}</sub>(z), broken at {where}, "
+                f"sampled at {config.controller.rate_hz:g} Hz, up to Nyquist "
                 f"{b.nyquist:.3g} rad/s: gain crossover {num(m.gain_crossover, 'rad/s')}, "
                 f"phase margin {num(m.phase_margin_deg, '°')}; phase crossover "
                 f"{num(m.phase_crossover, 'rad/s')}, gain margin "
@@ -102,7 +107,7 @@ class FrequencyPanel:
             self.nyquist.image = out.nyquist
             self.locus.image = out.locus
 
-    def _failed(self, request: tuple[Config], exc: BaseException) -> None:
+    def _failed(self, request: tuple[Config, str], exc: BaseException) -> None:
         if not self.closed:
             self.note.content = (f"<div id='ot-bode' style='color:#a4161a'>frequency views "
                                  f"failed: {html.escape(str(exc))}</div>")

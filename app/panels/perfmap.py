@@ -22,7 +22,7 @@ import viser
 from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.limits import gain_limits
-from sim.perfmap import DEFAULT_N
+from sim.perfmap import DEFAULT_N, SMALL_DELAY_FRAMES, SMALL_MOTOR_GAIN
 from sim.robust import Box
 from sim.tuning import LOOPS, Specs
 
@@ -102,7 +102,8 @@ class PerfMapPanel:
         for i, j in best_cells(pm):
             kp, kd = pm.cell(i, j)
             label = (f"Kp {kp:.4g}, Kd {kd:.4g}: rise {pm.rise_time[i, j]:.3g} s, overshoot "
-                     f"{pm.overshoot_pct[i, j]:.3g} %" + ("" if pm.meets[i, j] else " (misses)"))
+                     f"{pm.overshoot_pct[i, j]:.3g} %{margin_text(pm, i, j)}"
+                     + ("" if pm.meets[i, j] else " (misses)"))
             self._cells[label] = (pm.loop, kp, kd)
         options = tuple(self._cells) or (NO_CELL,)
         meets = int(pm.meets.sum())
@@ -130,6 +131,19 @@ class PerfMapPanel:
     def close(self) -> None:
         self.closed = True
         self.worker.close()
+
+
+def margin_text(pm, i: int, j: int) -> str:
+    """``, margins ≥ 2 frames, ≥ 3x motor`` or ``, SMALL MARGIN: 0 frames, < 1.5x motor``."""
+    if pm.delay_margin is None or pm.motor_margin is None:
+        return ""
+    d, m = float(pm.delay_margin[i, j]), float(pm.motor_margin[i, j])
+    if np.isnan(d):
+        return ", SMALL MARGIN: the linearized loop is unstable"
+    frames = f"≥ {d:g}" if d >= SMALL_DELAY_FRAMES + 1 else f"{d:g}"
+    motor = f"≥ {2 * SMALL_MOTOR_GAIN:g}x" if np.isinf(m) else f"< {m:g}x"
+    kind = ", SMALL MARGIN: " if pm.fragile[i, j] else ", margins "
+    return f"{kind}{frames} frames of latency, {motor} motor gain"
 
 
 def _status(text: str, ok: bool | None = None, meets: int | None = None) -> str:

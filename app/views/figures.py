@@ -36,7 +36,8 @@ def _unit_circle(ax, **kw) -> None:
     ax.plot(np.cos(a), np.sin(a), **kw)
 
 
-def nyquist_image(nq: Nyquist, width: int = 640, height: int = 480) -> np.ndarray:
+def nyquist_image(nq: Nyquist, width: int = 640, height: int = 480,
+                  loop: str = "position") -> np.ndarray:
     """L(e^{jωT}) for ω up to Nyquist (solid) and its mirror (dashed), around -1."""
     fig = _figure(width, height)
     ax = fig.add_subplot()
@@ -63,7 +64,7 @@ def nyquist_image(nq: Nyquist, width: int = 640, height: int = 480) -> np.ndarra
     ax.set_aspect("equal")
     ax.set_xlabel(r"Re $L(e^{j\omega T})$")
     ax.set_ylabel(r"Im $L(e^{j\omega T})$")
-    ax.set_title("Nyquist: position loop broken at the controller output", fontsize=10)
+    ax.set_title(f"Nyquist: {loop} loop broken at the controller output", fontsize=10)
     ax.legend(loc="lower left", fontsize=7.5)
     fig.tight_layout()
     return _rgb(fig)
@@ -87,13 +88,24 @@ def locus_image(loc: RootLocus, width: int = 640, height: int = 560) -> np.ndarr
     ax.set_aspect("equal")
     ax.set_xlabel("Re z")
     ax.set_ylabel("Im z")
-    stable = loc.stable_kp()
-    span = ("no Kp is stable" if stable is None
-            else f"stable for Kp {stable[0]:.3g}–{stable[1]:.3g}")
+    span = locus_span(loc)
     ax.set_title(f"Root locus in {loc.loop} Kp (Kd = {loc.kd:g}): {span}", fontsize=10)
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     return _rgb(fig)
+
+
+def locus_span(loc: RootLocus) -> str:
+    """``stable for 0 < Kp < 982`` (the edges as ``analyze`` judges them)."""
+    stable = loc.stable_kp()
+    if stable is None:
+        return "no Kp is stable"
+    lo, hi = stable
+    top = "" if hi >= float(loc.kp[-1]) else f" < {hi:.4g}"
+    top = top or f" ≤ {hi:.4g} (the locus's end)"
+    if lo == 0.0:
+        return f"stable for 0 < Kp{top}"
+    return f"stable for {lo:.4g} < Kp{top}"
 
 
 def xy_image(reference: np.ndarray, pose: np.ndarray, width: int = 640,

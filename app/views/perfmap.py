@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.config import Config
-from sim.perfmap import PerfMap, performance_map
+from sim.perfmap import SMALL_DELAY_FRAMES, SMALL_MOTOR_GAIN, PerfMap, performance_map
 from sim.robust import Sampled
 from sim.tuning import Specs
 
@@ -22,6 +22,8 @@ RISE_COLOR = "#1f5fa8"
 OVER_COLOR = "#c25400"
 MEETS_FILL = "#bfe6c6"
 UNSTABLE_FILL = "#f3b7b5"
+#: Height of one legend row below the axes [fraction of the figure].
+LEGEND_ROW = 0.045
 #: Overshoot contour levels [%].
 OVER_LEVELS = (1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0)
 
@@ -43,8 +45,14 @@ def _levels(values: np.ndarray, spec: float) -> list[float]:
     return [spec * k for k in RISE_MULTIPLES if finite.min() < spec * k < finite.max()]
 
 
-def perfmap_image(pm: PerfMap, width: int = 660, height: int = 520) -> np.ndarray:
+def perfmap_image(pm: PerfMap, width: int = 660, height: int = 560) -> np.ndarray:
     """The map of ``pm`` as an RGB image."""
+    canvas = perfmap_figure(pm, width, height).canvas
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+
+def perfmap_figure(pm: PerfMap, width: int = 660, height: int = 560):
+    """The map of ``pm`` drawn on a matplotlib figure (Agg canvas, drawn)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -60,6 +68,10 @@ def perfmap_image(pm: PerfMap, width: int = 660, height: int = 520) -> np.ndarra
     ax.contourf(KP, KD, (~pm.stable).astype(float), levels=[0.5, 1.5],
                 colors=[UNSTABLE_FILL])
     ax.contourf(KP, KD, pm.meets.astype(float), levels=[0.5, 1.5], colors=[MEETS_FILL])
+    fragile = pm.fragile
+    if fragile.any():
+        ax.contourf(KP, KD, fragile.astype(float), levels=[0.5, 1.5], colors="none",
+                    hatches=["////"])
     rise = np.ma.masked_invalid(np.where(pm.stable, pm.rise_time, np.nan))
     over = np.ma.masked_invalid(np.where(pm.stable, pm.overshoot_pct, np.nan))
     spec = pm.specs
@@ -96,14 +108,20 @@ def perfmap_image(pm: PerfMap, width: int = 660, height: int = 520) -> np.ndarra
                matplotlib.lines.Line2D([], [], color=RISE_COLOR, label="rise time [s]"),
                matplotlib.lines.Line2D([], [], color=OVER_COLOR, linestyle="dashed",
                                        label="overshoot [%]")]
+    if fragile.any():
+        handles.append(Patch(facecolor="white", edgecolor="#555555", hatch="////",
+                             label=f"small margin: < {SMALL_DELAY_FRAMES} frame of latency "
+                                   f"or < {SMALL_MOTOR_GAIN:g}x motor gain"))
     if inside:
         handles.append(matplotlib.lines.Line2D([], [], marker="P", color="black",
                                                linestyle="none", label="current gains"))
-    ax.legend(handles=handles, fontsize=7, loc="upper right", framealpha=0.85)
+    # the legend sits below the axes: inside, it hid the current-gains marker
+    fig.legend(handles=handles, fontsize=7, loc="lower center", ncol=2, frameon=False)
     ax.grid(True, alpha=0.25)
-    fig.tight_layout()
+    rows = (len(handles) + 1) // 2
+    fig.tight_layout(rect=(0.0, LEGEND_ROW * rows, 1.0, 1.0))
     canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+    return fig
 
 
 def map_view(config: Config, loop: str, n: int, specs: Specs,
@@ -115,17 +133,21 @@ def map_view(config: Config, loop: str, n: int, specs: Specs,
 
 
 def best_cells(pm: PerfMap, count: int = 25) -> list[tuple[int, int]]:
-    """Cells to offer in the dropdown: those that meet the specs, fastest rise first
-    (then least overshoot); if none does, the stable cells nearest to doing so."""
+    """Cells to offer in the dropdown: those that meet the specs, the sturdy ones (no
+    small delay or motor-gain margin, :attr:`PerfMap.fragile`) first, each group
+    fastest rise first (then least overshoot); if none meets them, the stable cells
+    nearest to doing so, sturdy ones first. With an uncertainty box the specs are
+    already the box's worst case."""
     cells = []
     s = pm.specs
+    fragile = pm.fragile
     for i in range(len(pm.kd)):
         for j in range(len(pm.kp)):
             if not pm.stable[i, j] or not np.isfinite(pm.rise_time[i, j]):
                 continue
             miss = max(0.0, pm.rise_time[i, j] / s.rise_time - 1.0) + max(
                 0.0, (pm.overshoot_pct[i, j] - s.overshoot_pct) / max(s.overshoot_pct, 1.0))
-            cells.append((miss, float(pm.rise_time[i, j]), float(pm.overshoot_pct[i, j]),
-                          i, j))
+            cells.append((miss > 0, bool(fragile[i, j]), miss, float(pm.rise_time[i, j]),
+                          float(pm.overshoot_pct[i, j]), i, j))
     cells.sort()
     return [(i, j) for *_, i, j in cells[:count]]

@@ -165,13 +165,13 @@ def status_line(result: SimResult | None, error: str | None = None) -> str:
                      f"⚠ {html.escape(error)}<br><small>The plots show the last valid "
                      "settings.</small></div>")
     elif result is not None:
+        text = html.escape(result.verdict_text() + model_note)
         if result.stable:
-            parts.append('<div class="ot-status ot-ok" id="ot-status" data-stable="true">'
-                         f"● stable{html.escape(model_note)}</div>")
+            parts.append('<div class="ot-status ot-ok" id="ot-status" data-stable="true" '
+                         f'data-verdict="{html.escape(str(result.verdict))}">● {text}</div>')
         else:
-            bad = [a for a, m in result.metrics.items() if m.status == "unstable"]
-            parts.append('<div class="ot-status ot-bad" id="ot-status" data-stable="false">'
-                         f"● UNSTABLE ({', '.join(bad)}){html.escape(model_note)}</div>")
+            parts.append('<div class="ot-status ot-bad" id="ot-status" data-stable="false" '
+                         f'data-verdict="unstable">● {text}</div>')
     return "".join(parts)
 
 
