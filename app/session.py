@@ -411,6 +411,7 @@ class TuningSession:
                 self.presets.say(str(exc), error=True)
                 return
             self.preset_name, self.preset_config = name, config
+            self.tune.restart("Reset to preset")  # before the preset's values arrive
             with self._bulk_update():
                 self._show_config(config)
             self.presets.say(f"Reset to {name}.")
@@ -508,6 +509,7 @@ class TuningSession:
 
     def _load_preset(self, name: str, config: Config) -> None:
         self.preset_name, self.preset_config = name, config
+        self.tune.restart(f"Preset {name} loaded")
         with self._bulk_update():
             self._show_config(config)
 

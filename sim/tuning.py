@@ -533,32 +533,53 @@ def direction_sweep(config: Config, n: int = 24, length: float | None = None,
 # --- the guided mode's words ---------------------------------------------------------
 
 
+#: Smallest change of the overshoot [percentage points] the guided mode calls a change:
+#: the sampled peak misses the true one by about this much on the default loop.
+OVERSHOOT_RESOLUTION_PCT = 0.5
+
+
+def _shown(a: float, b: float, digits: int = 2) -> tuple[str, str]:
+    """``a`` and ``b`` to ``digits`` significant digits, more when they would read alike."""
+    for d in range(digits, digits + 3):
+        sa, sb = f"{a:.{d}g}", f"{b:.{d}g}"
+        if sa != sb:
+            return sa, sb
+    return sa, sb
+
+
 def describe_change(gain: str, old: float, new: float, before: dict[str, Any],
-                    after: dict[str, Any]) -> str:
-    """One line in the words of Table 1, e.g. 'Kp 40 → 60: rise 0.42 → 0.31 s, ...'."""
+                    after: dict[str, Any], period: float = 0.02) -> str:
+    """One line in the words of Table 1, e.g. 'Kp 40 → 60: rise 0.42 → 0.31 s, ...'.
 
-    def num(v, unit, digits=2):
-        return "–" if v is None else f"{v:.{digits}g}{unit}"
+    A change smaller than the metric's resolution is "no change": one control
+    ``period`` [s] for the rise time (it is read off the samples),
+    :data:`OVERSHOOT_RESOLUTION_PCT` for the overshoot. Numbers that changed are shown
+    with the digits that tell them apart."""
+    br, ar = before["rise_time"], after["rise_time"]
+    bo, ao = before["overshoot_pct"], after["overshoot_pct"]
+    rise_moved = br is not None and ar is not None and abs(ar - br) >= period - 1e-12
+    over_moved = bo is not None and ao is not None and abs(ao - bo) >= OVERSHOOT_RESOLUTION_PCT
 
-    line = (f"{gain} {old:g} → {new:g}: rise {num(before['rise_time'], '')} → "
-            f"{num(after['rise_time'], ' s')}, overshoot {num(before['overshoot_pct'], '')} → "
-            f"{num(after['overshoot_pct'], ' %')}")
+    def pair(b, a, moved: bool) -> tuple[str, str]:
+        if b is None or a is None:
+            return ("–" if b is None else f"{b:.2g}"), ("–" if a is None else f"{a:.2g}")
+        return _shown(b, a) if moved else (f"{b:.2g}", f"{a:.2g}")
+
+    (rb, ra), (ob, oa) = pair(br, ar, rise_moved), pair(bo, ao, over_moved)
+    line = (f"{gain} {old:g} → {new:g}: rise {rb} → {ra}{'' if ar is None else ' s'}, "
+            f"overshoot {ob} → {oa}{'' if ao is None else ' %'}")
     if not after["stable"]:
         return line + " — unstable: Table 1 warns that stability gets worse"
     words = []
-    if before["rise_time"] is not None and after["rise_time"] is not None:
-        if after["rise_time"] < before["rise_time"] - 1e-9:
-            words.append("faster")
-        elif after["rise_time"] > before["rise_time"] + 1e-9:
-            words.append("slower")
-    bo, ao = before["overshoot_pct"], after["overshoot_pct"]
-    if bo is not None and ao is not None:
-        if ao > bo + 1e-6:
-            words.append("more overshoot")
-        elif ao < bo - 1e-6:
-            words.append("less overshoot")
+    if rise_moved:
+        words.append("faster" if ar < br else "slower")
+    if over_moved:
+        words.append("more overshoot" if ao > bo else "less overshoot")
     if not words:
-        return line
+        if br is None or ar is None or bo is None or ao is None:
+            return line
+        return (line + f" — no change (within {period:g} s of rise and "
+                f"{OVERSHOOT_RESOLUTION_PCT:g} % of overshoot)")
     expected = {("Kp", True): ("faster", "more overshoot"),
                 ("Kd", True): ("slower", "less overshoot")}.get((gain, new > old))
     if expected is None:  # lowering a gain: Table 1 read backwards

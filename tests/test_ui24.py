@@ -169,3 +169,92 @@ def test_the_map_legend_leaves_the_plot_area_free(pmap):
         box = leg.get_window_extent(renderer)
         assert not box.contains(*marker)
         assert not box.overlaps(ax.get_window_extent(renderer))
+
+
+# --- item 4: the guided procedure's words ----------------------------------------------
+
+
+class _Hooks:
+    """The session's side of the Tune tab: gains set, Kd locks and the result shown."""
+
+    def __init__(self, config: Config) -> None:
+        from sim.simulate import simulate
+
+        self.simulate = simulate
+        self.config = config
+        self.result = simulate(config)
+        self.locks: list[tuple[str, bool]] = []
+
+    def hooks(self):
+        from app.panels.tune import TuneHooks
+
+        return TuneHooks(build_config=lambda: self.config, current_result=lambda: self.result,
+                         refresh=lambda: None, set_gains=self.set_gains,
+                         apply_gains=lambda _g: None, set_ghosts=lambda _g: None,
+                         lock_kd=lambda loop, on: self.locks.append((loop, on)),
+                         page=contextlib.nullcontext)
+
+    def set_gains(self, loop, kp=None, kd=None) -> None:
+        g = getattr(self.config.controller, loop)
+        self.show(with_gains(self.config, loop, g.kp if kp is None else kp,
+                             g.kd if kd is None else kd), report=False)
+
+    def show(self, config: Config, panel=None, report: bool = True) -> None:
+        self.config = config
+        self.result = self.simulate(config)
+        if panel is not None and report:
+            panel.on_result(self.result)
+
+
+def test_the_table1_words_say_no_change_within_the_resolution():
+    from sim.tuning import describe_change
+
+    a = {"rise_time": 0.30, "overshoot_pct": 20.1, "stable": True}
+    b = {"rise_time": 0.30, "overshoot_pct": 19.8, "stable": True}
+    line = describe_change("Kp", 60, 80, a, b, period=0.02)
+    assert "less overshoot" not in line and "no change" in line
+    a = {"rise_time": 0.30, "overshoot_pct": 19.6, "stable": True}
+    c = {"rise_time": 0.28, "overshoot_pct": 20.4, "stable": True}
+    line = describe_change("Kp", 60, 80, a, c, period=0.02)
+    # a real change is told with the digits that show it: not "20 → 20"
+    assert "overshoot 19.6 → 20.4 %" in line and "faster, more overshoot" in line
+
+
+def test_the_guide_compares_only_its_own_gain_and_starts_over_after_a_reset(gui):
+    from app.panels.tune import TunePanel
+
+    h = _Hooks(Config())
+    panel = TunePanel(gui, h.hooks(), name="tuner-test")
+    try:
+        panel._guide_action("Start")  # Kd set to 0 and locked; the default Kp is fast
+        assert h.config.controller.position.kd == 0.0 and ("position", True) in h.locks
+        panel.on_result(h.result)
+        assert "Target met" not in panel.g_status.content  # Start is not raising Kp
+        assert "already within the target" in panel.g_status.content
+        h.show(with_gains(h.config, "position", 80.0, 0.0), panel)
+        assert panel.log and panel.log[-1].startswith("Kp 60 → 80")
+        assert "Target met" in panel.g_status.content
+        n = len(panel.log)
+        # Kp and Kd at once (as a reset does): no Table 1 comparison
+        h.show(with_gains(h.config, "position", 140.0, 3.0), panel)
+        assert len(panel.log) == n
+        # another setting changed with Kp: no comparison either
+        h.show(apply_overrides(with_gains(h.config, "position", 150.0, 3.0),
+                               ["robot.mass=3.2"]), panel)
+        assert len(panel.log) == n
+        panel._guide_action("Next step")  # Step 2: now Kd is the step's gain
+        h.show(with_gains(h.config, "position", 160.0, 3.0), panel)  # a Kp change: not it
+        assert len(panel.log) == n
+        h.show(with_gains(h.config, "position", 160.0, 8.0), panel)
+        assert panel.log[-1].startswith("Kd 3 → 8")
+        panel._guide_action("Next step")
+        assert "Done" in panel.g_status.content
+        h.show(with_gains(h.config, "position", 160.0, 9.0), panel)
+        assert "Done" in panel.g_status.content and "Step 2" not in panel.g_status.content
+        panel.restart("Reset to preset")
+        assert panel.guide is None and panel.log == []
+        assert "starts over" in panel.g_status.content
+        h.show(Config(), panel)  # the preset's values arrive: nothing compared, no step
+        assert panel.log == [] and "Step" not in panel.g_status.content
+    finally:
+        panel.worker.close()

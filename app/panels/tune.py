@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import viser
 
-from sim.config import Config
+from sim.config import Config, with_gains
 from sim.errors import OmnitunerError
 from sim.robust import Box
 from sim.simulate import SimResult
@@ -48,6 +48,13 @@ class Guide:
     index: int = 0
     phase: str = "kp"
     round: int = 1
+    moved: bool = False  # the step's own gain was changed since the step began
+    done: bool = False  # Next step after the last loop's Step 2
+
+    @property
+    def gain(self) -> str:
+        """The gain the current step is about: "Kp" or "Kd"."""
+        return "Kp" if self.phase == "kp" else "Kd"
 
     @property
     def loop(self) -> str:
@@ -77,7 +84,7 @@ class TunePanel:
         self.s = hooks
         self.guide: Guide | None = None
         self.log: list[str] = []
-        self._last: tuple[float, float, dict] | None = None  # kp, kd, metrics of the loop
+        self._last: tuple[Config, dict] | None = None  # the last result's config, metrics
         self.proposal: TuneResult | None = None
         with gui.add_folder("Specs"):
             self.rise = gui.add_number("Rise time target [s]", 0.4, min=0.02, max=5.0,
@@ -169,19 +176,22 @@ class TunePanel:
             self.g_status.content = self._status_html("Press Start first.")
             return
         elif which == "Next step":
+            if g.done:
+                self.g_status.content = self._status_html(self._done_text(), True)
+                return
             if g.phase == "kp":
-                g.phase = "kd"
+                g.phase, g.moved = "kd", False
                 self.s.lock_kd(g.loop, False)
                 self.locked = None
             elif g.index + 1 < len(g.loops):
-                g.index, g.phase, g.round = g.index + 1, "kp", 1
+                g.index, g.phase, g.round, g.moved = g.index + 1, "kp", 1, False
                 self._enter_kp()
             else:
-                self.g_status.content = self._status_html(
-                    "Done. Press Repeat for another round, or Stop.", True)
+                g.done = True
+                self.g_status.content = self._status_html(self._done_text(), True)
                 return
         elif which == "Repeat":
-            g.phase, g.round = "kp", g.round + 1
+            g.phase, g.round, g.moved, g.done = "kp", g.round + 1, False, False
         elif which == "Stop":
             self.guide = None
             self._unlock_all()
@@ -193,6 +203,24 @@ class TunePanel:
         current = self.s.current_result()
         if current is not None:
             self.on_result(current)
+
+    @staticmethod
+    def _done_text() -> str:
+        return "Done. Press Repeat for another round, or Stop."
+
+    def restart(self, why: str) -> None:
+        """Settings replaced wholesale (Reset to preset, a preset loaded): the guided
+        procedure ends cleanly, with no comparison against the old settings."""
+        with self.s.page():
+            self._last = None
+            if self.guide is None:
+                return
+            self.guide = None
+            self.log = []
+            self._unlock_all()
+            self.g_log.content = ""
+            self.g_status.content = self._status_html(
+                f"{why}: the guided procedure starts over. Press Start.")
 
     def _enter_kp(self) -> None:
         g = self.guide
@@ -214,12 +242,17 @@ class TunePanel:
         gains = getattr(result.config.controller, g.loop)
         m = loop_metrics(result, g.loop)
         if self._last is not None:
-            kp0, kd0, m0 = self._last
-            if gains.kp != kp0:
-                self.log.append(describe_change("Kp", kp0, gains.kp, m0, m))
-            elif gains.kd != kd0:
-                self.log.append(describe_change("Kd", kd0, gains.kd, m0, m))
-        self._last = (gains.kp, gains.kd, m)
+            c0, m0 = self._last
+            g0 = getattr(c0.controller, g.loop)
+            # only a change of the step's own gain, everything else as it was, is a
+            # Table 1 comparison (not Kd with Kp, not a preset, not another setting)
+            kp, kd = (gains.kp, g0.kd) if g.phase == "kp" else (g0.kp, gains.kd)
+            old, new = (g0.kp, gains.kp) if g.phase == "kp" else (g0.kd, gains.kd)
+            if new != old and with_gains(c0, g.loop, kp, kd) == result.config:
+                self.log.append(describe_change(g.gain, old, new, m0, m,
+                                                result.config.controller.period))
+                g.moved = True
+        self._last = (result.config, m)
         d = step_size(result.config, g.loop)
         saturating = gains.kp * d > gains.limit
         self.log = self.log[-8:]
@@ -235,14 +268,24 @@ class TunePanel:
         now = (f"Now: rise {'–' if rise is None else f'{rise:.3g} s'}, overshoot "
                f"{'–' if over is None else f'{over:.3g} %'}.")
         head = f"{g.loop.capitalize()} loop, round {g.round} · "
+        met: bool | None
+        if g.done:
+            self.g_status.content = self._status_html(f"{self._done_text()} {now}", True)
+            return
         if g.phase == "kp":
             lock = " (Kd locked at 0)" if g.round == 1 else ""
-            met = rise is not None and rise <= specs.rise_time and m["stable"]
+            fast = rise is not None and rise <= specs.rise_time and m["stable"]
+            met = fast and g.moved  # pressing Start is not raising Kp
             text = (head + f"Step 1{lock}: raise Kp until the rise time ≤ "
                     f"{specs.rise_time:g} s. {now} "
                     + ("Target met: press Next step to damp the overshoot with Kd."
-                       if met else "Raise Kp." if m["stable"] else
-                       "Unstable: lower Kp."))
+                       if met else
+                       f"The rise is already within the target at Kp {gains.kp:g}: lower "
+                       "Kp until it misses and raise it again to see Table 1's trend, or "
+                       "press Next step." if fast else
+                       "Raise Kp." if m["stable"] else "Unstable: lower Kp."))
+            if fast and not met:
+                met = None
         else:
             met = over is not None and over <= specs.overshoot_pct and m["stable"]
             rise_ok = rise is not None and rise <= specs.rise_time
