@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ._backend import wrap_angle
-from .config import Config, with_gains
+from .config import Config, StepConfig, with_gains
 from .errors import ConfigError
 from .limits import gain_limits
 from .metrics import AxisMetrics, Status, batch_axis_metrics, worst_status
@@ -619,6 +619,7 @@ class Ghost:
     label: str  # "loop/round/phase"
     t: np.ndarray  # [s]
     pose: np.ndarray  # (samples, 3): x [m], y [m], theta [rad]
+    step: StepConfig | None = None  # the step it ran (a trace of another step is no ghost)
 
 
 def ghost_trials(config: Config, result: TuneResult) -> list[Ghost]:
@@ -642,5 +643,5 @@ def ghost_trials(config: Config, result: TuneResult) -> list[Ghost]:
             cols[f"{loop}.kp"].append(cur[loop][0])
             cols[f"{loop}.kd"].append(cur[loop][1])
     batch = simulate_batch(config, {k: np.array(v) for k, v in cols.items()})
-    ghosts = [Ghost(ends[i][0], batch.t, batch.pose[i]) for i in range(len(batch))]
+    ghosts = [Ghost(ends[i][0], batch.t, batch.pose[i], config.step) for i in range(len(batch))]
     return ghosts[-MAX_GHOSTS:]

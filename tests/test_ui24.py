@@ -12,6 +12,7 @@ import pytest
 from sim.config import Config, apply_overrides, with_gains
 from sim.frequency import frequency_views, root_locus
 from sim.linear import analyze, frequency_margins, loop_transfer, spectral_radius
+from sim.robust import Box, make_vary
 
 
 @pytest.fixture(scope="module")
@@ -258,3 +259,52 @@ def test_the_guide_compares_only_its_own_gain_and_starts_over_after_a_reset(gui)
         assert panel.log == [] and "Step" not in panel.g_status.content
     finally:
         panel.worker.close()
+
+
+# --- items 9 and 10: the Uncertainty preset, the worst case, the ghosts ------------------
+
+
+def test_picking_an_uncertainty_preset_adds_its_rows(gui):
+    from app.panels.uncertainty import PRESETS, UncertaintyPanel
+
+    changes = []
+    panel = UncertaintyPanel(gui, lambda: changes.append(1), Config, contextlib.nullcontext)
+    assert str(panel.rows[0][0].value) == "—"
+    panel.preset.value = PRESETS[2]  # as a pick in the page: no "Add preset" pressed
+    assert str(panel.rows[0][0].value) == "plant.camera_latency"
+    assert (float(panel.rows[0][1].value), float(panel.rows[0][2].value)) == (0.0, 2.0)
+    assert changes  # and the box changed: the plots are recomputed
+    box, _, _ = panel.value(Config())
+    assert box.keys == ("plant.camera_latency",)
+
+
+def test_the_worst_case_column_shows_the_settling_time():
+    from app.views.tables import metrics_table
+    from sim.robust import robust, sample_box
+    from sim.simulate import simulate
+
+    c = Config()
+    box = Box((make_vary("robot.mass", 2.8, 3.2, c),))
+    res = robust(c, sample_box(c, box, 2))
+    html = metrics_table(simulate(c), worst=res.worst)
+    settle = res.worst["x"].settling_time
+    assert settle is not None
+    assert f'data-metric="x.worst_settling_time" data-value="{float(settle)!r}"' in html
+    assert "settle " in html
+
+
+def test_ghost_traces_go_when_the_step_target_changes():
+    from app.views.plots import axis_plot
+    from sim.simulate import simulate
+    from sim.tuning import Specs, ghost_trials, tune
+
+    c = Config()
+    result = tune(c, Specs(rise_time=0.5), "position")
+    ghosts = tuple(ghost_trials(c, result))
+    assert ghosts
+    here = axis_plot(simulate(c), "x", ghosts=ghosts)
+    assert sum(s["label"].startswith("trial ") for s in here.series) == len(ghosts)
+    moved = apply_overrides(c, ["step.target=0.2,0.4,0"])
+    there = axis_plot(simulate(moved), "x", ghosts=ghosts)
+    assert not any(s["label"].startswith("trial ") for s in there.series)
+    assert len(there.data) == len(there.series)

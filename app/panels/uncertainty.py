@@ -102,6 +102,8 @@ class UncertaintyPanel:
         self.samples.on_update(lambda _e: self._changed())
         self.seed.on_update(lambda _e: self._changed())
         self.actions.on_click(lambda e: self._action(e.target.value))
+        # picking a preset adds its rows at once ("Add preset" adds the one shown again)
+        self.preset.on_update(lambda _e: self._action("Add preset"))
         self._show_rows()
 
     @contextlib.contextmanager

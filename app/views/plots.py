@@ -100,7 +100,8 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
     ``specs``: the Tune tab's specs; their band (the 90 % level the rise time is
     measured to, and the overshoot ceiling) is drawn on every axis with a step.
     ``ghosts``: the traces of tuning trials (:func:`sim.tuning.ghost_trials`), drawn
-    thin and light. ``envelope``: the spread over an uncertainty box
+    thin and light, those of the result's own step only (after the target moved they
+    answer another question). ``envelope``: the spread over an uncertainty box
     (:func:`sim.robust.robust`), drawn as two bands, min-max and 10-90 %, around the
     trace (series "band max/min/p90/p10", last). ``optimal``: the time-optimal move
     (:class:`sim.limit.LimitResult`, anything with ``t`` and ``pose``), a dashed ghost
@@ -153,6 +154,7 @@ def axis_plot(result: SimResult, axis: str, reference: SimResult | None = None,
                                points=uplot.Series_Points(show=True, size=4, fill=LOGGED,
                                                           stroke=LOGGED)))
     data.append(log_y)
+    ghosts = tuple(g for g in ghosts if g.step is None or g.step == result.config.step)
     for i, g in enumerate(ghosts):
         col = np.where(np.isfinite(g.pose[:, j]), g.pose[:, j], 0.0)
         data.append(np.interp(t, g.t, col) * k)

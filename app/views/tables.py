@@ -61,11 +61,13 @@ def _value_attr(v: float | None) -> str:
 
 
 def _worst_cell(axis: str, w: AxisMetrics | None) -> str:
-    """The worst case over the uncertainty box: rise and overshoot, and its status."""
+    """The worst case over the uncertainty box: rise, overshoot and settling (as the
+    CLI's ``robust`` shows them), and its status."""
     if w is None:
         return '<td class="worst">–</td>'
     parts = []
-    for key, label, unit in (("rise_time", "rise", " s"), ("overshoot_pct", "os", " %")):
+    for key, label, unit in (("rise_time", "rise", " s"), ("overshoot_pct", "os", " %"),
+                             ("settling_time", "settle", " s")):
         v = getattr(w, key)
         parts.append(f'<span data-metric="{axis}.worst_{key}" data-value="{_value_attr(v)}">'
                      f"{label} {_num(v)}{unit if v is not None else ''}</span>")

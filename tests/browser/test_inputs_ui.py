@@ -1,0 +1,55 @@
+"""Inputs that must never vanish (issue 24, items 7 and 8), in the browser: a value
+typed after Reset to preset counts, and arrow keys step a slider again and again."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.browser.conftest import wait_ready
+from tests.browser.ui import metric, row, set_value, wait_metric_change
+
+
+@pytest.fixture(scope="module")
+def page(browser, server):
+    """One page for the module (each page costs ~20 s to become ready)."""
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    pg = context.new_page()
+    pg.goto(server.url)
+    wait_ready(pg, timeout=180_000)
+    yield pg
+    context.close()
+
+
+def _box(pg, label: str):
+    return row(pg, label).locator("input:not([type=hidden])").first
+
+
+def _wait_box(pg, label: str, want: str, timeout: float = 15.0) -> str:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = _box(pg, label).input_value()
+        if v == want:
+            return v
+        time.sleep(0.05)
+    return _box(pg, label).input_value()
+
+
+def test_a_value_typed_after_reset_to_preset_counts(page):
+    pg = page
+    for label, typed, preset in (("Position Kd", "8.5", "4"), ("Mass", "3.5", "3")):
+        before = metric(pg, "x.overshoot_pct")
+        set_value(pg, label, typed)
+        after = wait_metric_change(pg, "x.overshoot_pct", before, timeout=40)
+        pg.get_by_role("button", name="Reset to preset").click()
+        reset = wait_metric_change(pg, "x.overshoot_pct", after, timeout=40)
+        assert reset == before
+        assert float(_wait_box(pg, label, preset)) == float(preset)
+        set_value(pg, label, typed)  # the same value again: it must count again
+        print("DIAG", label, _box(pg, label).input_value())
+        again = wait_metric_change(pg, "x.overshoot_pct", reset, timeout=40)
+        assert again == after, label
+        assert float(_box(pg, label).input_value()) == float(typed)
+        pg.get_by_role("button", name="Reset to preset").click()
+        wait_metric_change(pg, "x.overshoot_pct", again)
