@@ -405,5 +405,6 @@ def _unreachable(config: Config, periods: int, bound: float) -> str:
                 f"control periods, the longest problem solved); the lower bound is "
                 f"{bound:.3g} s")
     return (f"the target is not reachable at rest within step.duration = "
-            f"{config.step.duration:g} s with motor.u_max = {config.motor.u_max:g} V "
-            f"(lower bound {bound:.3g} s): raise step.duration")
+            f"{config.step.duration:g} s with motor.u_max = {config.motor.u_max:g} V: "
+            f"raise step.duration (no move is shorter than {bound:.3g} s, the standstill "
+            f"bound 2·sqrt(d / a_max); back-EMF and the layout make the real one longer)")

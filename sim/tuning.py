@@ -50,12 +50,18 @@ RUNAWAY_FACTOR = 4.0
 RUNAWAY_OVERSHOOT_PCT = 60.0
 
 
+#: The specs' defaults, the one source for the CLI's ``tune``/``map``/``robust`` flags
+#: and the dashboard's Tune tab: rise time [s] and overshoot ceiling [%].
+DEFAULT_RISE_TIME = 0.5
+DEFAULT_OVERSHOOT_PCT = 10.0
+
+
 @dataclass(frozen=True)
 class Specs:
     """What "acceptable" means: rise time [s], overshoot ceiling [%], settling [s]."""
 
-    rise_time: float = 0.5
-    overshoot_pct: float = 10.0  # 0 is a valid request: no overshoot
+    rise_time: float = DEFAULT_RISE_TIME
+    overshoot_pct: float = DEFAULT_OVERSHOOT_PCT  # 0 is a valid request: no overshoot
     settling_time: float | None = None
 
     def __post_init__(self) -> None:

@@ -105,3 +105,67 @@ def test_readme_links_stay_inside_the_repository():
     for link in local:
         target = (ROOT / link).resolve()
         assert target.is_relative_to(ROOT) and target.exists(), link
+
+
+def _every_sh_command() -> list[tuple[str, list[str]]]:
+    """(section, argv) of every command line in every ``sh`` block of README (lines
+    continued with a backslash joined), the omnituner ones only."""
+    import shlex
+
+    text = (ROOT / "README.md").read_text()
+    out = []
+    for part in text.split("\n## ")[1:]:
+        section = part.split("\n", 1)[0]
+        for block in re.findall(r"```sh\n(.*?)\n```", part, re.S):
+            for line in block.replace("\\\n", " ").splitlines():
+                argv = shlex.split(line, comments=True)
+                if argv and argv[0].endswith("omnituner"):
+                    out.append((section, argv))
+    return out
+
+
+def test_every_omnituner_example_in_the_readme_runs_verbatim(capsys, tmp_path, monkeypatch):
+    """Issue 24, item 15: every example in every section calls the installed script,
+    names only shipped files and succeeds (in-process with the same arguments; `serve`
+    only parses; a Dask scheduler's address is a placeholder, so that one only parses)."""
+    import json
+
+    from app.cli import build_parser
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "static").symlink_to(ROOT / "static")
+    monkeypatch.setenv("OMNITUNER_PRESETS", str(tmp_path / "presets"))
+    commands = _every_sh_command()
+    sections = {s for s, _ in commands}
+    assert {"Gains that hold on the real robot: robustness", "Fit the model to your robot",
+            "Traction: wheel loads, friction and slip"} <= sections
+    for section, argv in commands:
+        assert argv[0] == ".venv/bin/omnituner", (section, argv)
+        if argv[1] == "serve" or "--scheduler" in argv:
+            build_parser().parse_args(argv[1:])
+            continue
+        code, out, err = _run_cli(capsys, argv[1:])
+        assert code == 0, (section, argv, err)
+        if "--output" in argv:
+            path = tmp_path / argv[argv.index("--output") + 1]
+            json.loads(path.read_text())  # whole JSON, written by a run that succeeded
+        elif "--json" in argv:
+            json.loads(out)
+
+
+def test_output_is_written_only_by_a_run_that_succeeds(capsys, tmp_path):
+    from app.cli import main
+
+    fit = tmp_path / "fit.json"
+    assert main(["identify", str(tmp_path / "missing.csv"), "--json",
+                 "--output", str(fit)]) == 2
+    assert not fit.exists() and "missing.csv" in capsys.readouterr().err
+    assert main(["kinematics", "--theta", "0.3", "--json", "--output", str(fit)]) == 0
+    assert capsys.readouterr().out == ""
+    assert "condition_number" in fit.read_text() or json_ok(fit)
+
+
+def json_ok(path) -> bool:
+    import json
+
+    return isinstance(json.loads(path.read_text()), dict)

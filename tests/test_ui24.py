@@ -308,3 +308,64 @@ def test_ghost_traces_go_when_the_step_target_changes():
     there = axis_plot(simulate(moved), "x", ghosts=ghosts)
     assert not any(s["label"].startswith("trial ") for s in there.series)
     assert len(there.data) == len(there.series)
+
+
+# --- item 11: one rise-time default ----------------------------------------------------
+
+
+def test_one_rise_time_default_shown_in_help_and_on_the_page(gui, capsys):
+    from app.cli import main
+    from app.panels.tune import TunePanel
+    from sim.tuning import DEFAULT_RISE_TIME, Specs
+
+    assert Specs().rise_time == DEFAULT_RISE_TIME
+    for cmd in ("tune", "map"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        out = " ".join(capsys.readouterr().out.split())
+        assert f"target rise time [s] (default {DEFAULT_RISE_TIME:g})" in out, cmd
+    panel = TunePanel(gui, _Hooks(Config()).hooks(), name="tuner-default")
+    try:
+        assert float(panel.rise.value) == DEFAULT_RISE_TIME
+        assert panel.specs() == Specs()
+    finally:
+        panel.worker.close()
+
+
+# --- item 13: numbers to their precision ------------------------------------------------
+
+
+def test_the_simulate_table_lines_up_on_no_step_axes():
+    from app.cli.simulate import metrics_lines
+    from sim.simulate import simulate
+    from tests.test_verdicts import WOBBLE
+
+    lines = metrics_lines(simulate(apply_overrides(Config(), WOBBLE)))
+    assert lines[3].startswith("theta") and "rad" in lines[3]
+    # every column ends where its header ends, the status starts at one place
+    for word in ("rise", "settle", "overshoot", "peak", "ss error", "coupling"):
+        end = lines[0].index(word) + len(word)
+        for line in lines[1:]:
+            assert line[end - 1] != " " and (end == len(line) or line[end] == " "), (word, line)
+    starts = {line.rindex("  ") for line in lines}
+    assert len(starts) == 1
+
+
+def test_a_converted_slider_end_is_a_number_the_slider_can_show():
+    from app.panels._widgets import Inputs
+
+    lo, hi, step = Inputs.page_range("plant.camera_noise_heading")
+    assert (lo, hi, step) == (0.0, 5.7, 0.1)
+    assert Inputs.page_range("plant.camera_noise_pos")[:2] == (0.0, 50.0)
+
+
+def test_the_unreachable_message_does_not_read_as_a_contradiction():
+    from sim.errors import OmnitunerError
+    from sim.limit import minimum_time
+
+    c = apply_overrides(Config(), ["step.target=3,0,0", "step.duration=1"])
+    with pytest.raises(OmnitunerError) as exc:
+        minimum_time(c)
+    text = str(exc.value)
+    assert "not reachable" in text and "lower bound" not in text
+    assert "no move is shorter than" in text

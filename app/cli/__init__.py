@@ -8,6 +8,8 @@ what is wrong, and exit status 2; never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import sys
 from collections.abc import Sequence
 
@@ -27,7 +29,7 @@ from . import (
     track,
     tune,
 )
-from .common import EXIT_USAGE, Parser, one_line
+from .common import EXIT_USAGE, Parser, one_line, write_output
 
 #: The command modules, in the order ``omnituner --help`` lists them.
 COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, identify, limit,
@@ -47,7 +49,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        output = getattr(args, "json_output", None)
+        if output is None:
+            return int(args.func(args) or 0)
+        buffer = io.StringIO()
+        with contextlib.redirect_stdout(buffer):
+            code = int(args.func(args) or 0)
+        if code == 0:  # --output: the file appears only for a run that succeeded
+            write_output(output, buffer.getvalue())
+        return code
     except OmnitunerError as exc:
         print(f"omnituner: error: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_USAGE

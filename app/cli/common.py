@@ -4,10 +4,13 @@ arguments (``--preset``, ``--presets``, ``--set``), and output formatting."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 from collections.abc import Sequence
 from typing import Any, NoReturn
+
+from sim.errors import OmnitunerError
 
 EXIT_USAGE = 2
 
@@ -72,6 +75,34 @@ def add_config_args(p: argparse.ArgumentParser) -> None:
 
 def add_json_arg(p: argparse.ArgumentParser, help: str = "print JSON") -> None:
     p.add_argument("--json", action="store_true", help=help)
+    p.add_argument("--output", metavar="FILE", default=None, dest="json_output",
+                   help="write what would be printed to FILE instead, only when the "
+                   "command succeeds (a failed run leaves no empty or partial file)")
+
+
+def write_output(path: str, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all: a temporary file beside it,
+    fsync, rename."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=folder)
+    except OSError as exc:
+        raise OmnitunerError(f"--output {path}: cannot write there ({exc.strerror})") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise OmnitunerError(f"--output {path}: cannot write it ({exc.strerror})") from None
 
 
 def library(args: argparse.Namespace):
@@ -197,9 +228,14 @@ def axis_table(rows: dict[str, Any]) -> list[str]:
 
 
 def add_spec_args(p: argparse.ArgumentParser) -> None:
-    """``--rise-time``, ``--overshoot`` and ``--settling-time``: the tuning specs."""
-    p.add_argument("--rise-time", type=number, default=0.5, help="target rise time [s]")
-    p.add_argument("--overshoot", type=number, default=10.0, help="overshoot ceiling [%%]")
+    """``--rise-time``, ``--overshoot`` and ``--settling-time``: the tuning specs, their
+    defaults :class:`sim.tuning.Specs`' (the dashboard's Tune tab starts from them too)."""
+    from sim.tuning import DEFAULT_OVERSHOOT_PCT, DEFAULT_RISE_TIME
+
+    p.add_argument("--rise-time", type=number, default=DEFAULT_RISE_TIME,
+                   help=f"target rise time [s] (default {DEFAULT_RISE_TIME:g})")
+    p.add_argument("--overshoot", type=number, default=DEFAULT_OVERSHOOT_PCT,
+                   help=f"overshoot ceiling [%%] (default {DEFAULT_OVERSHOOT_PCT:g})")
     p.add_argument("--settling-time", type=number, default=None, help="settling target [s]")
 
 

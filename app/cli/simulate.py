@@ -73,16 +73,26 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(f"target {common.pose_text(config.step.target)}")
     print(f"final  {common.pose_text(p)}")
     _print_traction(config, result, loads, floor)
-    print(f"{'axis':6} {'rise':>8} {'settle':>8} {'overshoot':>10} {'peak':>9} "
-          f"{'ss error':>10} {'coupling':>9}  status")
-    for axis, m in result.metrics.items():
-        unit = "rad" if axis == "theta" else "m"
-        print(f"{axis:6} {fmt(m.rise_time, ' s'):>8} {fmt(m.settling_time, ' s'):>8} "
-              f"{fmt(m.overshoot_pct, ' %'):>10} {fmt(m.peak, ' ' + unit):>9} "
-              f"{fmt(m.steady_state_error, ' ' + unit):>10} "
-              f"{fmt(m.coupling, ' ' + unit):>9}  {m.status}")
+    for line in metrics_lines(result):
+        print(line)
     print(result.verdict_text())
     return 0
+
+
+def metrics_lines(result) -> list[str]:
+    """The per-axis table, each column as wide as its widest cell (a "no step" axis's
+    peak and coupling with their units no longer push the row out of line)."""
+    head = ("axis", "rise", "settle", "overshoot", "peak", "ss error", "coupling", "status")
+    rows = [head]
+    for axis, m in result.metrics.items():
+        unit = " rad" if axis == "theta" else " m"
+        rows.append((axis, fmt(m.rise_time, " s"), fmt(m.settling_time, " s"),
+                     fmt(m.overshoot_pct, " %"), fmt(m.peak, unit),
+                     fmt(m.steady_state_error, unit), fmt(m.coupling, unit), str(m.status)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    return [" ".join([r[0].ljust(widths[0])]
+                     + [r[i].rjust(widths[i]) for i in range(1, len(head) - 1)]
+                     + [" " + r[-1]]).rstrip() for r in rows]
 
 
 def _print_traction(config, result, loads, floor) -> None:

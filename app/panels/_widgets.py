@@ -152,7 +152,12 @@ class Inputs:
         r = LIMITS[key] if isinstance(key, str) else key
         if r.display == 1.0:  # keep integer ranges integers (rollers, latency, substeps)
             return r.lo, r.hi, r.step
-        return round(r.lo * r.display, 9), round(r.hi * r.display, 9), r.step
+        # a converted end (0.1 rad = 5.729578°) snaps inwards to the slider's step, so the
+        # slider ends on a number it can show (5.7°), inside the hard limits
+        digits = max(0, -math.floor(math.log10(r.step))) if r.step < 1 else 0
+        lo = math.ceil(round(r.lo * r.display / r.step, 6)) * r.step
+        hi = math.floor(round(r.hi * r.display / r.step, 6)) * r.step
+        return round(lo, digits), round(hi, digits), r.step
 
     def slider(self, gui, label: str, key: str | Range, initial: float, unit: str,
                name: str | None = None, **kw) -> Any:

@@ -87,10 +87,14 @@ class TunePanel:
         self._last: tuple[Config, dict] | None = None  # the last result's config, metrics
         self.proposal: TuneResult | None = None
         with gui.add_folder("Specs"):
-            self.rise = gui.add_number("Rise time target [s]", 0.4, min=0.02, max=5.0,
-                                       step=0.01)
-            self.over = gui.add_number("Overshoot ceiling [%]", 10.0, min=0.0, max=100.0,
-                                       step=0.1, hint="0: no overshoot at all")
+            defaults = Specs()  # one default with the CLI's --rise-time and --overshoot
+            self.rise = gui.add_number("Rise time target [s]", defaults.rise_time, min=0.02,
+                                       max=5.0, step=0.01,
+                                       hint=f"default {defaults.rise_time:g} s, as the CLI's "
+                                       "--rise-time")
+            self.over = gui.add_number("Overshoot ceiling [%]", defaults.overshoot_pct,
+                                       min=0.0, max=100.0, step=0.1,
+                                       hint="0: no overshoot at all")
             self.settle = gui.add_number("Settling target [s] (0: none)", 0.0, min=0.0,
                                          max=20.0, step=0.05)
             self.loop = gui.add_dropdown("Loop", ("position", "heading", "both"),

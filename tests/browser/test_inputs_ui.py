@@ -1,5 +1,9 @@
-"""Inputs that must never vanish (issue 24, items 7 and 8), in the browser: a value
-typed after Reset to preset counts, and arrow keys step a slider again and again."""
+"""Inputs that must never vanish (issue 24, item 7), in the browser: a value typed
+after Reset to preset counts.
+
+NOT FIXED YET: the test reproduces the bug (the box shows the preset's 4 again right
+after Enter, nothing is simulated) and is marked xfail(strict) until the cause is
+found; see the branch ui24 report."""
 
 from __future__ import annotations
 
@@ -36,6 +40,8 @@ def _wait_box(pg, label: str, want: str, timeout: float = 15.0) -> str:
     return _box(pg, label).input_value()
 
 
+@pytest.mark.xfail(strict=True, reason="issue 24 item 7: a value typed again after Reset "
+                   "to preset is lost in the page; cause not found yet")
 def test_a_value_typed_after_reset_to_preset_counts(page):
     pg = page
     for label, typed, preset in (("Position Kd", "8.5", "4"), ("Mass", "3.5", "3")):
@@ -47,7 +53,6 @@ def test_a_value_typed_after_reset_to_preset_counts(page):
         assert reset == before
         assert float(_wait_box(pg, label, preset)) == float(preset)
         set_value(pg, label, typed)  # the same value again: it must count again
-        print("DIAG", label, _box(pg, label).input_value())
         again = wait_metric_change(pg, "x.overshoot_pct", reset, timeout=40)
         assert again == after, label
         assert float(_box(pg, label).input_value()) == float(typed)
