@@ -316,6 +316,7 @@ class TuningSession:
     def _show_config(self, config: Config) -> None:
         with self._suspended():
             self.controller.show(config.controller)
+            self.controller.fit_ranges(config)  # issue 24 item 12: spans that fit the robot
             self.robot.show(config.robot)
             self.motor.show(config.motor)
             self.plant.show(config.plant)

@@ -369,3 +369,34 @@ def test_the_unreachable_message_does_not_read_as_a_contradiction():
     text = str(exc.value)
     assert "not reachable" in text and "lower bound" not in text
     assert "no move is shorter than" in text
+
+
+# --- item 12: gain sliders with a span that fits the robot -------------------------------
+
+
+def test_gain_sliders_fit_the_robot_and_grow_to_the_hard_limits(gui):
+    from types import SimpleNamespace
+
+    from app.panels._widgets import Inputs
+    from app.panels.controller import ControllerPanel
+
+    said = []
+    inputs = Inputs(contextlib.nullcontext, said.append)
+    runs = []
+    panel = ControllerPanel(gui, lambda: runs.append(1), inputs)
+    c = Config()
+    panel.show(c.controller)
+    panel.fit_ranges(c)
+    later = root_locus(apply_overrides(c, ["plant.camera_latency=1"])).stable_kp()[1]
+    # Kp ends at a round number above the limit one frame of latency later (327 V/m)
+    assert later <= panel.kp.max < 1000.0 and panel.kp.max == 400.0
+    assert panel.kd.max < 50.0 and panel.kp_h.max < 200.0
+    assert inputs.field(panel.kp).hi == 1000.0  # the hard limit is unchanged
+    # a larger value set (the tuner, a map cell) or typed moves the end up to it
+    panel.kp.value = 641.0
+    assert panel.kp.max >= 641.0
+    panel.kd.value = 48.7
+    assert panel.kd.max >= 48.7
+    panel.kp_h.value = 150.0  # typed in the page: the gate accepts it within 0-200
+    inputs._updated(panel.kp_h, SimpleNamespace(client=object()), lambda: runs.append(2))
+    assert panel.kp_h.max >= 150.0 and 2 in runs and said[-1] is None

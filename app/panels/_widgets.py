@@ -125,6 +125,22 @@ class Field:
     unit: str  # page unit, e.g. "V/m" or "°"
     committed: float
     locked: str | None = None  # why the value is held, or None
+    soft: bool = False  # the slider spans less than [lo, hi] and grows to a value set
+
+
+#: Round numbers a slider's soft end snaps up to (times a power of ten).
+NICE = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+
+
+def nice_ceil(v: float) -> float:
+    """The smallest of 1, 1.5, 2, 2.5, 3, 4, 5, 6, 8 (times a power of ten) >= ``v``."""
+    if v <= 0 or not math.isfinite(v):
+        return 1.0
+    e = math.floor(math.log10(v))
+    for k in NICE:
+        if k * 10**e >= v * (1 - 1e-12):
+            return float(k * 10**e)
+    return float(10 ** (e + 1))
 
 
 def _fmt(v: float) -> str:
@@ -203,6 +219,20 @@ class Inputs:
             f.committed = float(handle.value)
         handle.disabled = reason is not None
 
+    def soft_max(self, handle: Any, hi: float) -> None:
+        """Let ``handle``'s slider end at ``hi`` (a span that fits the robot, for a
+        resolution a hand can use) while its hard range stays :data:`sim.limits.LIMITS`':
+        a larger value typed or set within that range moves the end up to it."""
+        with self._lock:
+            f = self._fields[id(handle)]
+            f.soft = True
+            end = min(f.hi, max(nice_ceil(hi), nice_ceil(float(handle.value))))
+        handle.max = end
+
+    def _grow(self, f: Field) -> None:
+        if f.soft and f.committed > float(f.handle.max):
+            f.handle.max = min(f.hi, nice_ceil(f.committed))
+
     def field(self, handle: Any) -> Field:
         return self._fields[id(handle)]
 
@@ -214,6 +244,7 @@ class Inputs:
         if getattr(event, "client", None) is None:  # set by the server: it counts
             with self._lock:
                 f.committed = float(handle.value)
+                self._grow(f)
             on_change()
             return
         with self._lock:
@@ -227,6 +258,7 @@ class Inputs:
             else:
                 problem = None
                 f.committed = v
+                self._grow(f)
             if problem is not None:
                 with self._suspended():
                     handle.value = type(handle.value)(f.committed)

@@ -15,6 +15,25 @@ from sim.config import (
 
 from ._widgets import Inputs, hook
 
+
+def gain_ends(config) -> dict[str, tuple[float, float]]:
+    """loop -> (Kp, Kd) slider ends for :meth:`ControllerPanel.fit_ranges`."""
+    from dataclasses import replace
+
+    from sim.frequency import root_locus
+    from sim.limits import LIMITS, gain_limits
+
+    lat = min(config.plant.camera_latency + 1, LIMITS["plant.camera_latency"].hi)
+    later = replace(config, plant=replace(config.plant, camera_latency=int(lat)))
+    out = {}
+    for loop in ("position", "heading"):
+        kp_lim, kd_lim = gain_limits(loop)
+        rng = root_locus(later, loop, kp_max=kp_lim.hi, n=81).stable_kp()
+        kp_end = kp_lim.hi if rng is None else min(kp_lim.hi, rng[1])
+        out[loop] = (kp_end, kd_lim.hi * kp_end / kp_lim.hi)
+    return out
+
+
 KD_LOCK_REASON = "the paper's Kp step runs without derivative action; press Next step to tune Kd"
 
 
@@ -71,6 +90,17 @@ class ControllerPanel:
         self.mapping.value = c.mapping
         self.derivative.value = c.derivative
         self.feedforward.value = bool(c.feedforward)
+
+    def fit_ranges(self, config) -> None:
+        """Gain sliders that fit the robot: Kp ends at a round number above the loop's
+        stability limit with one more frame of camera latency than ``config`` has (where
+        a real camera's jitter takes it), Kd at the same fraction of its hard range; both
+        grow to any larger value set or typed, up to :mod:`sim.limits`' hard limits."""
+        ends = gain_ends(config)
+        for loop, (kp_end, kd_end) in ends.items():
+            kp_h, kd_h = (self.kp, self.kd) if loop == "position" else (self.kp_h, self.kd_h)
+            self.inputs.soft_max(kp_h, kp_end)
+            self.inputs.soft_max(kd_h, kd_end)
 
     def kd_handle(self, loop: str):
         """The Kd slider of ``loop`` ("position" or "heading")."""
