@@ -272,10 +272,20 @@ FREQ_POINTS = 600
 FREQ_DECADES = 3.0
 
 
+#: Extra points, evenly spaced over the last NYQUIST_BAND of the grid below Nyquist:
+#: the sampling zero near z = -1 turns the phase by tens of degrees there, between two
+#: log-spaced points (a jump on the Bode phase).
+NYQUIST_POINTS = 120
+NYQUIST_BAND = 0.25
+
+
 def frequency_grid(config: Config, n: int = FREQ_POINTS) -> np.ndarray:
-    """ω [rad/s]: n log-spaced points from Nyquist / 10^FREQ_DECADES up to π / T."""
+    """ω [rad/s]: n log-spaced points from Nyquist / 10^FREQ_DECADES up to π / T, and
+    :data:`NYQUIST_POINTS` evenly spaced ones over the top :data:`NYQUIST_BAND` of it."""
     w_nyquist = math.pi * config.controller.rate_hz
-    return np.logspace(math.log10(w_nyquist) - FREQ_DECADES, math.log10(w_nyquist), n)
+    log = np.logspace(math.log10(w_nyquist) - FREQ_DECADES, math.log10(w_nyquist), n)
+    near = np.linspace((1.0 - NYQUIST_BAND) * w_nyquist, w_nyquist, NYQUIST_POINTS)
+    return np.unique(np.concatenate([log[log < near[0]], near]))
 
 
 def loop_frd(config: Config, omega: np.ndarray | None = None):

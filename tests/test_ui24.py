@@ -400,3 +400,11 @@ def test_gain_sliders_fit_the_robot_and_grow_to_the_hard_limits(gui):
     panel.kp_h.value = 150.0  # typed in the page: the gate accepts it within 0-200
     inputs._updated(panel.kp_h, SimpleNamespace(client=object()), lambda: runs.append(2))
     assert panel.kp_h.max >= 150.0 and 2 in runs and said[-1] is None
+
+
+def test_the_bode_phase_has_no_jump_at_nyquist():
+    for overrides in ([], ["plant.camera_latency=2"]):
+        b = frequency_views(apply_overrides(Config(), overrides)).bode
+        assert b.omega[-1] == pytest.approx(b.nyquist) and np.all(np.diff(b.omega) > 0)
+        # before: -228° at the last log point, then -180° at Nyquist (48° in one step)
+        assert np.max(np.abs(np.diff(b.phase_deg))) < 15.0
