@@ -408,3 +408,17 @@ def test_the_bode_phase_has_no_jump_at_nyquist():
         assert b.omega[-1] == pytest.approx(b.nyquist) and np.all(np.diff(b.omega) > 0)
         # before: -228° at the last log point, then -180° at Nyquist (48° in one step)
         assert np.max(np.abs(np.diff(b.phase_deg))) < 15.0
+
+
+def test_a_path_runs_for_its_whole_lap_unless_the_duration_is_set(capsys):
+    import json
+
+    from app.cli import main
+
+    assert main(["track", "--path", "circle", "--size", "1", "--period", "4", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["t"][-1] == pytest.approx(4.0)
+    assert main(["track", "--path", "circle", "--period", "4", "--set", "step.duration=2",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["t"][-1] == pytest.approx(2.0)
+    assert main(["track", "--path", "circle", "--period", "4"]) == 0
+    assert "for 4 s (the whole lap; step.duration is 3 s)" in capsys.readouterr().out

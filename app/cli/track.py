@@ -29,6 +29,21 @@ def load_path(args: argparse.Namespace, config):
     return read_path_csv(args.path)
 
 
+def _whole_path(args: argparse.Namespace, config, path):
+    """Run at least the whole path (a built-in's lap, a CSV's last waypoint) unless
+    ``step.duration`` was set: the default 3 s is shorter than the default 4 s lap.
+    Returns the config and a note for the text output."""
+    from dataclasses import replace
+
+    given = any(o.split("=", 1)[0].strip() == "step.duration" for o in args.overrides or ())
+    end = float(args.period) if args.period is not None else float(path.t[-1])
+    if given or end <= config.step.duration:
+        return config, ""
+    note = (f" (the whole {'lap' if args.period is not None else 'path'}; step.duration "
+            f"is {config.step.duration:g} s)")
+    return replace(config, step=replace(config.step, duration=end)), note
+
+
 def cmd_track(args: argparse.Namespace) -> int:
     from sim.track import BUILTIN_PATHS, track
 
@@ -37,12 +52,14 @@ def cmd_track(args: argparse.Namespace) -> int:
         args.size = DEFAULT_SIZE if args.size is None else args.size
         args.period = DEFAULT_PERIOD if args.period is None else args.period
     path = load_path(args, config)
+    config, lengthened = _whole_path(args, config, path)
     result = track(config, path)
     if args.json:
         print(common.dump(result.to_dict()))
         return 0
     c = config.controller
-    print(f"tracking {path.name} for {config.step.duration:g} s at {c.rate_hz:g} Hz on "
+    print(f"tracking {path.name} for {config.step.duration:g} s{lengthened} at "
+          f"{c.rate_hz:g} Hz on "
           f"{config.plant.model}, derivative on the {c.derivative}, feed-forward "
           f"{'on' if c.feedforward else 'off'}")
     print(f"position error  rms {result.rms_mm:.2f} mm  max {result.max_mm:.2f} mm")
