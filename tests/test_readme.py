@@ -161,11 +161,6 @@ def test_output_is_written_only_by_a_run_that_succeeds(capsys, tmp_path):
                  "--output", str(fit)]) == 2
     assert not fit.exists() and "missing.csv" in capsys.readouterr().err
     assert main(["kinematics", "--theta", "0.3", "--json", "--output", str(fit)]) == 0
-    assert capsys.readouterr().out == ""
-    assert "condition_number" in fit.read_text() or json_ok(fit)
-
-
-def json_ok(path) -> bool:
-    import json
-
-    return isinstance(json.loads(path.read_text()), dict)
+    assert capsys.readouterr().out == ""  # the JSON went to the file, whole
+    assert main(["kinematics", "--theta", "0.3", "--json"]) == 0
+    assert fit.read_text() == capsys.readouterr().out
