@@ -21,7 +21,7 @@ def test_the_worked_example_shows_the_commands_own_output(capsys, monkeypatch):
     command = re.search(r"```sh\n(.*?)\n```", section, re.S).group(1).strip()
     blocks = re.findall(r"```text\n(.*?)\n```", section, re.S)
     argv = shlex.split(command)
-    assert argv[0] == "omnituner"
+    assert argv[0] == ".venv/bin/omnituner"  # as the install leaves it (issue 24)
     monkeypatch.chdir(ROOT)
     assert main(argv[1:]) == 0
     assert capsys.readouterr().out.rstrip("\n") == blocks[0]
@@ -38,7 +38,7 @@ def test_the_slipping_example_shows_the_commands_own_output(capsys, monkeypatch)
     commands = re.findall(r"```sh\n(.*?)\n```", section, re.S)
     blocks = re.findall(r"```text\n(.*?)\n```", section, re.S)
     argv = shlex.split(commands[1].strip())
-    assert argv[:2] == ["omnituner", "identify"] and "plant.traction=on" in argv
+    assert argv[:2] == [".venv/bin/omnituner", "identify"] and "plant.traction=on" in argv
     monkeypatch.chdir(ROOT)
     assert main(argv[1:]) == 0
     assert capsys.readouterr().out.rstrip("\n") == blocks[2]
