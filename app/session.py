@@ -272,7 +272,9 @@ class TuningSession:
             self.analysis = AnalysisPanel(gui, self.build_config, self.page,
                                           self.offload, name=f"analysis-{cid}")
             self.frequency = FrequencyPanel(gui, self.build_config, self.page,
-                                            self.offload, name=f"frequency-{cid}")
+                                            self.offload, name=f"frequency-{cid}",
+                                            loop=lambda: str(self.analysis.loop.value))
+            self.analysis.loop.on_update(lambda _e: self.frequency.schedule(0.0))
         gui.main_panel.dock_left()
         gui.main_panel.set_width(LEFT_PANEL_WIDTH)
         self.panel.dock_right()
@@ -314,6 +316,7 @@ class TuningSession:
     def _show_config(self, config: Config) -> None:
         with self._suspended():
             self.controller.show(config.controller)
+            self.controller.fit_ranges(config)  # issue 24 item 12: spans that fit the robot
             self.robot.show(config.robot)
             self.motor.show(config.motor)
             self.plant.show(config.plant)
@@ -409,6 +412,7 @@ class TuningSession:
                 self.presets.say(str(exc), error=True)
                 return
             self.preset_name, self.preset_config = name, config
+            self.tune.restart("Reset to preset")  # before the preset's values arrive
             with self._bulk_update():
                 self._show_config(config)
             self.presets.say(f"Reset to {name}.")
@@ -506,6 +510,7 @@ class TuningSession:
 
     def _load_preset(self, name: str, config: Config) -> None:
         self.preset_name, self.preset_config = name, config
+        self.tune.restart(f"Preset {name} loaded")
         with self._bulk_update():
             self._show_config(config)
 

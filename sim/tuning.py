@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 
 from ._backend import wrap_angle
-from .config import Config, with_gains
+from .config import Config, StepConfig, with_gains
 from .errors import ConfigError
 from .limits import gain_limits
-from .metrics import AxisMetrics, batch_axis_metrics
+from .metrics import AxisMetrics, Status, batch_axis_metrics, worst_status
 from .robust import RobustSample, Sampled, run_rows, samples_of, worst_of
 from .simulate import simulate_batch
 
@@ -50,12 +50,18 @@ RUNAWAY_FACTOR = 4.0
 RUNAWAY_OVERSHOOT_PCT = 60.0
 
 
+#: The specs' defaults, the one source for the CLI's ``tune``/``map``/``robust`` flags
+#: and the dashboard's Tune tab: rise time [s] and overshoot ceiling [%].
+DEFAULT_RISE_TIME = 0.5
+DEFAULT_OVERSHOOT_PCT = 10.0
+
+
 @dataclass(frozen=True)
 class Specs:
     """What "acceptable" means: rise time [s], overshoot ceiling [%], settling [s]."""
 
-    rise_time: float = 0.5
-    overshoot_pct: float = 10.0  # 0 is a valid request: no overshoot
+    rise_time: float = DEFAULT_RISE_TIME
+    overshoot_pct: float = DEFAULT_OVERSHOOT_PCT  # 0 is a valid request: no overshoot
     settling_time: float | None = None
 
     def __post_init__(self) -> None:
@@ -70,14 +76,17 @@ class Specs:
             raise ConfigError(f"spec settling_time must be a positive number (got {s!r})")
 
     def violation(self, m: dict[str, Any]) -> float:
-        """0 when every spec is met; grows with how far a trial misses them."""
+        """0 when every spec is met; grows with how far a trial misses them. A trial
+        that did not settle within the window is a miss (never unstable: it is stable)."""
         if not m["stable"] or m["rise_time"] is None:
             return math.inf
         v = max(0.0, m["rise_time"] / self.rise_time - 1.0)
         v += max(0.0, (m["overshoot_pct"] - self.overshoot_pct) / max(self.overshoot_pct, 1.0))
+        s = m["settling_time"]
         if self.settling_time is not None:
-            s = m["settling_time"]
             v += UNSETTLED if s is None else max(0.0, s / self.settling_time - 1.0)
+        elif s is None or m.get("status") == Status.NOT_SETTLED:
+            v += UNSETTLED
         return v
 
 
@@ -193,14 +202,12 @@ def _loop_metrics(metrics: dict[str, dict[str, np.ndarray]], stable: np.ndarray,
             return None if any(math.isnan(v) for v in vals) else max(vals)
 
         ok = bool(stable[i])
+        status = Status.UNSTABLE if not ok else worst_status(statuses)
         out.append({"rise_time": worst("rise_time"), "settling_time": worst("settling_time"),
                     "overshoot_pct": worst("overshoot_pct"), "stable": ok,
-                    "status": "unstable" if not ok else
-                    next((s for s in statuses if s != "ok"), "ok")})
+                    "status": str(Status.OK if status == Status.NO_STEP else status)})
     return out
 
-
-_SEVERITY = {"ok": 0, "no step": 0, "did not settle": 1, "did not rise": 2, "unstable": 3}
 
 
 def worst_case(ms: list[dict[str, Any]]) -> dict[str, Any]:
@@ -215,7 +222,7 @@ def worst_case(ms: list[dict[str, Any]]) -> dict[str, Any]:
     stable = all(m["stable"] for m in ms)
     return {"rise_time": most("rise_time"), "settling_time": most("settling_time"),
             "overshoot_pct": most("overshoot_pct"), "stable": stable,
-            "status": max((m["status"] for m in ms), key=lambda s: _SEVERITY.get(s, 0))}
+            "status": str(worst_status(m["status"] for m in ms))}
 
 
 def evaluate(config: Config, loop: str, kp, kd, sampled: Sampled | None = None
@@ -532,32 +539,53 @@ def direction_sweep(config: Config, n: int = 24, length: float | None = None,
 # --- the guided mode's words ---------------------------------------------------------
 
 
+#: Smallest change of the overshoot [percentage points] the guided mode calls a change:
+#: the sampled peak misses the true one by about this much on the default loop.
+OVERSHOOT_RESOLUTION_PCT = 0.5
+
+
+def _shown(a: float, b: float, digits: int = 2) -> tuple[str, str]:
+    """``a`` and ``b`` to ``digits`` significant digits, more when they would read alike."""
+    for d in range(digits, digits + 3):
+        sa, sb = f"{a:.{d}g}", f"{b:.{d}g}"
+        if sa != sb:
+            return sa, sb
+    return sa, sb
+
+
 def describe_change(gain: str, old: float, new: float, before: dict[str, Any],
-                    after: dict[str, Any]) -> str:
-    """One line in the words of Table 1, e.g. 'Kp 40 → 60: rise 0.42 → 0.31 s, ...'."""
+                    after: dict[str, Any], period: float = 0.02) -> str:
+    """One line in the words of Table 1, e.g. 'Kp 40 → 60: rise 0.42 → 0.31 s, ...'.
 
-    def num(v, unit, digits=2):
-        return "–" if v is None else f"{v:.{digits}g}{unit}"
+    A change smaller than the metric's resolution is "no change": one control
+    ``period`` [s] for the rise time (it is read off the samples),
+    :data:`OVERSHOOT_RESOLUTION_PCT` for the overshoot. Numbers that changed are shown
+    with the digits that tell them apart."""
+    br, ar = before["rise_time"], after["rise_time"]
+    bo, ao = before["overshoot_pct"], after["overshoot_pct"]
+    rise_moved = br is not None and ar is not None and abs(ar - br) >= period - 1e-12
+    over_moved = bo is not None and ao is not None and abs(ao - bo) >= OVERSHOOT_RESOLUTION_PCT
 
-    line = (f"{gain} {old:g} → {new:g}: rise {num(before['rise_time'], '')} → "
-            f"{num(after['rise_time'], ' s')}, overshoot {num(before['overshoot_pct'], '')} → "
-            f"{num(after['overshoot_pct'], ' %')}")
+    def pair(b, a, moved: bool) -> tuple[str, str]:
+        if b is None or a is None:
+            return ("–" if b is None else f"{b:.2g}"), ("–" if a is None else f"{a:.2g}")
+        return _shown(b, a) if moved else (f"{b:.2g}", f"{a:.2g}")
+
+    (rb, ra), (ob, oa) = pair(br, ar, rise_moved), pair(bo, ao, over_moved)
+    line = (f"{gain} {old:g} → {new:g}: rise {rb} → {ra}{'' if ar is None else ' s'}, "
+            f"overshoot {ob} → {oa}{'' if ao is None else ' %'}")
     if not after["stable"]:
         return line + " — unstable: Table 1 warns that stability gets worse"
     words = []
-    if before["rise_time"] is not None and after["rise_time"] is not None:
-        if after["rise_time"] < before["rise_time"] - 1e-9:
-            words.append("faster")
-        elif after["rise_time"] > before["rise_time"] + 1e-9:
-            words.append("slower")
-    bo, ao = before["overshoot_pct"], after["overshoot_pct"]
-    if bo is not None and ao is not None:
-        if ao > bo + 1e-6:
-            words.append("more overshoot")
-        elif ao < bo - 1e-6:
-            words.append("less overshoot")
+    if rise_moved:
+        words.append("faster" if ar < br else "slower")
+    if over_moved:
+        words.append("more overshoot" if ao > bo else "less overshoot")
     if not words:
-        return line
+        if br is None or ar is None or bo is None or ao is None:
+            return line
+        return (line + f" — no change (within {period:g} s of rise and "
+                f"{OVERSHOOT_RESOLUTION_PCT:g} % of overshoot)")
     expected = {("Kp", True): ("faster", "more overshoot"),
                 ("Kd", True): ("slower", "less overshoot")}.get((gain, new > old))
     if expected is None:  # lowering a gain: Table 1 read backwards
@@ -597,6 +625,7 @@ class Ghost:
     label: str  # "loop/round/phase"
     t: np.ndarray  # [s]
     pose: np.ndarray  # (samples, 3): x [m], y [m], theta [rad]
+    step: StepConfig | None = None  # the step it ran (a trace of another step is no ghost)
 
 
 def ghost_trials(config: Config, result: TuneResult) -> list[Ghost]:
@@ -620,5 +649,5 @@ def ghost_trials(config: Config, result: TuneResult) -> list[Ghost]:
             cols[f"{loop}.kp"].append(cur[loop][0])
             cols[f"{loop}.kd"].append(cur[loop][1])
     batch = simulate_batch(config, {k: np.array(v) for k, v in cols.items()})
-    ghosts = [Ghost(ends[i][0], batch.t, batch.pose[i]) for i in range(len(batch))]
+    ghosts = [Ghost(ends[i][0], batch.t, batch.pose[i], config.step) for i in range(len(batch))]
     return ghosts[-MAX_GHOSTS:]

@@ -61,11 +61,13 @@ def _value_attr(v: float | None) -> str:
 
 
 def _worst_cell(axis: str, w: AxisMetrics | None) -> str:
-    """The worst case over the uncertainty box: rise and overshoot, and its status."""
+    """The worst case over the uncertainty box: rise, overshoot and settling (as the
+    CLI's ``robust`` shows them), and its status."""
     if w is None:
         return '<td class="worst">–</td>'
     parts = []
-    for key, label, unit in (("rise_time", "rise", " s"), ("overshoot_pct", "os", " %")):
+    for key, label, unit in (("rise_time", "rise", " s"), ("overshoot_pct", "os", " %"),
+                             ("settling_time", "settle", " s")):
         v = getattr(w, key)
         parts.append(f'<span data-metric="{axis}.worst_{key}" data-value="{_value_attr(v)}">'
                      f"{label} {_num(v)}{unit if v is not None else ''}</span>")
@@ -173,13 +175,13 @@ def status_line(result: SimResult | None, error: str | None = None,
                      f"⚠ {html.escape(error)}<br><small>The plots show the last valid "
                      "settings.</small></div>")
     elif result is not None:
+        text = html.escape(result.verdict_text() + model_note)
         if result.stable:
-            parts.append('<div class="ot-status ot-ok" id="ot-status" data-stable="true">'
-                         f"● stable{html.escape(model_note)}</div>")
+            parts.append('<div class="ot-status ot-ok" id="ot-status" data-stable="true" '
+                         f'data-verdict="{html.escape(str(result.verdict))}">● {text}</div>')
         else:
-            bad = [a for a, m in result.metrics.items() if m.status == "unstable"]
-            parts.append('<div class="ot-status ot-bad" id="ot-status" data-stable="false">'
-                         f"● UNSTABLE ({', '.join(bad)}){html.escape(model_note)}</div>")
+            parts.append('<div class="ot-status ot-bad" id="ot-status" data-stable="false" '
+                         f'data-verdict="unstable">● {text}</div>')
     return "".join(parts)
 
 
