@@ -336,6 +336,9 @@ def is_bag(path: str | Path) -> bool:
 def _open_reader(path: Path):
     from rosbags.rosbag2 import Reader
 
+    from .bagguard import check_storage
+
+    check_storage(path)  # views, triggers and the like refused before rosbags reads it
     try:
         reader = Reader(path)
         reader.open()

@@ -54,13 +54,22 @@ def fit_note(log_source: str, result, keys: tuple[str, ...]) -> str:
     return note[:10_000]
 
 
+def _checked_log(args: argparse.Namespace, config):
+    """The log, after ``--save-preset``'s name is checked (a bad one is refused before
+    the fit, not after it); a bag is read in a bounded process (sim.bagguard)."""
+    from sim.bagguard import load_log
+
+    if args.save_preset:
+        common.library(args).path(args.save_preset)
+    return load_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
     from sim.identify import UNITS, identify, parse_fit
-    from sim.robotlog import read_log
 
     config = common.config_from(args)
     keys = parse_fit(args.fit)
-    log = read_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
+    log = _checked_log(args, config)
     result = identify(log, config, keys)
     saved = None
     if args.save_preset:

@@ -16,7 +16,6 @@ import contextlib
 import html
 import math
 import shutil
-import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
@@ -24,10 +23,12 @@ from pathlib import Path
 
 import viser
 
+from sim.bagguard import load_bag_topics, load_log
 from sim.config import Config
 from sim.errors import OmnitunerError
 from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult
-from sim.robotlog import POSE_TYPES, VOLTAGE_TYPE, RobotLog, bag_topics, read_log
+from sim.robotlog import POSE_TYPES, VOLTAGE_TYPE, RobotLog
+from sim.sandbox import private_tempdir
 
 from ..jobs import JobCancelled, fit_job
 from ..offload import Offloader, interrupter, run_in
@@ -64,7 +65,10 @@ class RobotDataPanel:
         self._page = page
         self._offload = offload  # None: fit in the worker's thread (unit tests)
         self._lock = threading.Lock()
-        self._dir = Path(tempfile.mkdtemp(prefix="omnituner-log-"))
+        # named after this process: a server killed with kill -9 leaves it, and the
+        # next one removes it (sim.sandbox.private_tempdir)
+        self._dir = private_tempdir("log")
+        self._closed = threading.Event()  # a bag load under way is killed on close
         self._path: Path | None = None
         self._source = ""
         self.log: RobotLog | None = None
@@ -126,7 +130,8 @@ class RobotDataPanel:
         self._path, self._source = path, name
         if is_zip:
             try:
-                topics = bag_topics(path)
+                topics = load_bag_topics(path, cancelled=self._closed.is_set,
+                                         context=_job_context())
             except OmnitunerError as exc:
                 self._fail_load(str(exc).replace(str(path), name))
                 return
@@ -173,7 +178,8 @@ class RobotDataPanel:
         volts = str(self.voltage_topic.value) if bag else None
         try:
             rate = self._config().controller.rate_hz
-            log = read_log(path, rate, topic, None if volts in (None, NO_VOLTAGES) else volts)
+            log = load_log(path, rate, topic, None if volts in (None, NO_VOLTAGES) else volts,
+                           cancelled=self._closed.is_set, context=_job_context())
         except OmnitunerError as exc:
             self._fail_load(str(exc).replace(str(path), self._source))
             return
@@ -289,9 +295,17 @@ class RobotDataPanel:
             self.accept_button.disabled = True
 
     def close(self) -> None:
+        self._closed.set()
         self._cancel_fit()
         self.worker.close()
         shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def _job_context():
+    """The server's fork server (app.jobs), which has the simulation code loaded."""
+    from ..jobs import _mp
+
+    return _mp()
 
 
 def _error_html(message: str) -> str:
