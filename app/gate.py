@@ -30,6 +30,7 @@ for one that did not.
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import hmac
 import http
@@ -38,8 +39,10 @@ import ipaddress
 import secrets
 import socket
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
 
 import websockets
@@ -60,6 +63,23 @@ UPSTREAM_TIMEOUT = 10.0
 #: Ports tried after a busy one before giving up.
 PORT_TRIES = 50
 HEALTH_PATH = "/healthz"
+#: How long the session credential a cookie carries stays valid [s].
+SESSION_SECONDS = 12 * 3600
+#: Every wrong token waits this long for its answer, one at a time [s]: at most
+#: 1 / WRONG_TOKEN_DELAY guesses a second, however many connections ask at once.
+WRONG_TOKEN_DELAY = 0.25
+#: Most bytes of pages the gate keeps [bytes] (viser's page is ~0.8 MB, gzipped ~0.3).
+MAX_CACHE_BYTES = 16 * 1024 * 1024
+#: A connection's message budget: this many messages a second on average, with a burst
+#: of MESSAGE_BURST; past it the gate reads that connection's messages more slowly (its
+#: own TCP window fills), so one flooding tab cannot starve the others.
+MESSAGE_RATE = 200.0
+MESSAGE_BURST = 400.0
+#: The same for bytes [bytes/s], burst [bytes] (an upload of 20 MB fits in one burst).
+BYTE_RATE = 8 * 1024 * 1024
+BYTE_BURST = 24 * 1024 * 1024
+#: Headers on every answer of the gate.
+SAFE_HEADERS = {"X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
 
 
 def new_token() -> str:
@@ -127,6 +147,51 @@ def bind(host: str, port: int, exact: bool = False) -> socket.socket:
     raise OmnitunerError(f"cannot listen on {host}:{port}: {reason}")
 
 
+def canonical_path(raw: str) -> str | None:
+    """The file a request path names, as viser resolves it (``index.html`` for ``/``,
+    ``//``, ``/./index.html`` …), or None for one it refuses (``..``)."""
+    from urllib.parse import unquote
+
+    path = unquote(urlsplit(raw).path).replace("\\", "/")
+    segments = [s for s in path.split("/") if s and s != "."]
+    if any(s == ".." for s in segments):
+        return None
+    return "/".join(segments) if segments else "index.html"
+
+
+def served_files(root: Path | None) -> frozenset[str] | None:
+    """The relative paths of the files under ``root`` (viser's client build), or None
+    when unknown (every path is then asked of viser)."""
+    if root is None or not root.is_dir():
+        return None
+    return frozenset(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())
+
+
+def session_credential(token: str, port: int, expires: int) -> str:
+    """What the cookie carries instead of the token: ``EXPIRES.HMAC`` (HMAC-SHA256 of
+    the port and the expiry, keyed by the token). It opens only this gate, only until
+    ``expires`` (Unix time), and cannot be turned back into the token."""
+    import hashlib
+
+    mac = hmac.new(token.encode(), f"omnituner-session|{port}|{expires}".encode(),
+                   hashlib.sha256).hexdigest()
+    return f"{expires}.{mac}"
+
+
+class _Budget:
+    """A token bucket: :meth:`take` says how long to wait before ``amount`` more."""
+
+    def __init__(self, rate: float, burst: float, now: float) -> None:
+        self.rate, self.burst = rate, burst
+        self.level, self.t = burst, now
+
+    def take(self, amount: float, now: float) -> float:
+        self.level = min(self.burst, self.level + (now - self.t) * self.rate)
+        self.t = now
+        self.level -= amount
+        return 0.0 if self.level >= 0 else -self.level / self.rate
+
+
 def _normal_origin(origin: str) -> str:
     parts = urlsplit(origin.strip().lower())
     return f"{parts.scheme}://{parts.netloc}" if parts.scheme and parts.netloc else origin
@@ -139,6 +204,7 @@ class GateStats:
     refused: int = 0
     uploads_refused: int = 0
     connections: int = 0
+    throttled: int = 0
     by_reason: dict[str, int] = field(default_factory=dict)
 
 
@@ -147,7 +213,13 @@ class Gate:
 
     def __init__(self, sock: socket.socket, upstream_port: int, token: str | None,
                  allow_origins: tuple[str, ...] = (), max_upload: int = 256 * 1024,
-                 on_upload_refused: Callable[[tuple, str, int], None] | None = None) -> None:
+                 on_upload_refused: Callable[[tuple, str, int, str], None] | None = None,
+                 upload_limit: Callable[[tuple, str], int | None] | None = None,
+                 files: frozenset[str] | None = None, ssl_context=None) -> None:
+        """``max_upload``: the largest upload any panel takes; ``upload_limit(peer,
+        component uuid)``: that upload button's own limit (None: ``max_upload``);
+        ``files``: the paths viser serves (:func:`served_files`; others are a 404 here);
+        ``ssl_context``: serve HTTPS (the cookie is then ``Secure`` and ``__Host-``)."""
         self.sock = sock
         self.host, self.port = sock.getsockname()[:2]
         self.loopback = is_loopback_host(self.host)
@@ -156,11 +228,21 @@ class Gate:
         self.allow_origins = {_normal_origin(o) for o in allow_origins}
         self.max_upload = max_upload
         self.on_upload_refused = on_upload_refused
-        self.cookie_name = f"omnituner-token-{self.port}"
+        self.upload_limit = upload_limit
+        self.files = files
+        self.ssl_context = ssl_context
+        self.scheme = "https" if ssl_context is not None else "http"
+        # a cookie ignores ports: it names the port only to tell two servers apart, and
+        # carries a credential of this gate, never the token
+        self.cookie_name = (f"__Host-omnituner-{self.port}" if ssl_context is not None
+                            else f"omnituner-session-{self.port}")
         self.stats = GateStats()
         self._peers: set[tuple] = set()
         self._peers_lock = threading.Lock()
-        self._cache: dict[tuple[str, bool], Response] = {}
+        self._cache: collections.OrderedDict[tuple[str, bool], Response] = \
+            collections.OrderedDict()
+        self._cache_bytes = 0
+        self._wrong: asyncio.Lock | None = None  # made on the gate's loop
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop: asyncio.Future | None = None
         self._ready = threading.Event()
@@ -197,8 +279,10 @@ class Gate:
     async def _main(self) -> None:
         self._loop = asyncio.get_running_loop()
         self._stop = self._loop.create_future()
+        self._wrong = asyncio.Lock()
         async with websockets.asyncio.server.serve(
                 self._relay, sock=self.sock, process_request=self._check,
+                process_response=self._headers, ssl=self.ssl_context,
                 select_subprotocol=lambda _c, offered: next(
                     (p for p in offered if p.startswith("viser-v")), None),
                 max_size=MAX_MESSAGE_BYTES, compression=None, server_header=None,
@@ -215,6 +299,15 @@ class Gate:
         self.stats.by_reason[reason] = self.stats.by_reason.get(reason, 0) + 1
         return connection.respond(http.HTTPStatus.FORBIDDEN, f"403 Forbidden: {reason}\n")
 
+    @staticmethod
+    def _headers(connection, request, response: Response) -> Response:
+        """Every answer, 403s and the websocket handshake included, says nosniff and
+        no-referrer."""
+        for k, v in SAFE_HEADERS.items():
+            if k not in response.headers:
+                response.headers[k] = v
+        return response
+
     def _host_ok(self, host_header: str) -> bool:
         if not self.loopback:
             return True
@@ -225,25 +318,51 @@ class Gate:
         if origin is None:  # not sent by a browser for this request: nothing to check
             return True
         o = _normal_origin(origin)
-        own = {f"http://{host_header.lower()}", f"https://{host_header.lower()}"}
+        own = {f"{self.scheme}://{host_header.lower()}"}
+        if self.ssl_context is None:
+            own.add(f"https://{host_header.lower()}")  # a TLS proxy in front, say
         return o in own or o in self.allow_origins
 
-    def _presented_token(self, request: Request) -> tuple[str | None, bool]:
-        """(token presented, whether it came in the query)."""
+    def credential_ok(self, value: str, now: float | None = None) -> bool:
+        """Whether a cookie's value is a session credential of this gate, unexpired."""
+        if self.token is None:
+            return False
+        expires_text, _, _ = value.partition(".")
+        if not expires_text.isdigit() or len(expires_text) > 12:
+            return False
+        expires = int(expires_text)
+        if expires < (time.time() if now is None else now):
+            return False
+        want = session_credential(self.token, self.port, expires)
+        return hmac.compare_digest(value.encode(), want.encode())
+
+    def _authorized(self, request: Request) -> tuple[bool, bool]:
+        """(the request may pass, it brought the token in the query)."""
+        assert self.token is not None
         query = parse_qs(urlsplit(request.path).query)
         if query.get("token"):
-            return query["token"][0], True
+            given = query["token"][0]
+            return hmac.compare_digest(given.encode(), self.token.encode()), True
         auth = request.headers.get("Authorization", "")
         if auth.lower().startswith("token "):
-            return auth[6:].strip(), False
+            return hmac.compare_digest(auth[6:].strip().encode(), self.token.encode()), False
         raw = request.headers.get("Cookie")
         if raw:
             jar = http.cookies.SimpleCookie()
             with contextlib.suppress(http.cookies.CookieError):
                 jar.load(raw)
             if self.cookie_name in jar:
-                return jar[self.cookie_name].value, False
-        return None, False
+                return self.credential_ok(jar[self.cookie_name].value), False
+        return False, False
+
+    def set_cookie(self) -> str:
+        """The Set-Cookie value of a fresh session credential."""
+        assert self.token is not None
+        expires = int(time.time()) + SESSION_SECONDS
+        value = session_credential(self.token, self.port, expires)
+        secure = "; Secure" if self.ssl_context is not None else ""
+        return (f"{self.cookie_name}={value}; Path=/; Max-Age={SESSION_SECONDS}; HttpOnly; "
+                f"SameSite=Strict{secure}")
 
     async def _check(self, connection, request: Request) -> Response | None:
         host_header = request.headers.get("Host", "")
@@ -257,36 +376,53 @@ class Gate:
             return connection.respond(http.HTTPStatus.OK, "ok\n")
         from_query = False
         if self.token is not None:
-            given, from_query = self._presented_token(request)
-            if given is None or not hmac.compare_digest(given.encode(), self.token.encode()):
+            ok, from_query = self._authorized(request)
+            if not ok:
+                assert self._wrong is not None
+                async with self._wrong:  # one wrong guess at a time, each answered late
+                    await asyncio.sleep(WRONG_TOKEN_DELAY)
                 return self._refuse(connection, "token missing or wrong")
         if is_ws:
             return None  # the handshake goes on to _relay
-        response = await self._fetch(request, path)
+        name = canonical_path(request.path)
+        if name is None or (self.files is not None and name not in self.files):
+            return connection.respond(http.HTTPStatus.NOT_FOUND, "404 Not Found\n")
         if from_query:
-            response = Response(response.status_code, response.reason_phrase,
-                                Headers(response.headers.raw_items()), response.body)
-            response.headers["Set-Cookie"] = (
-                f"{self.cookie_name}={self.token}; Path=/; HttpOnly; SameSite=Strict")
-        return response
+            # the token leaves the address bar and the history: the bare URL, with the cookie
+            response = connection.respond(http.HTTPStatus.SEE_OTHER, "")
+            response.headers["Location"] = "/" if name == "index.html" else f"/{name}"
+            response.headers["Set-Cookie"] = self.set_cookie()
+            response.headers["Cache-Control"] = "no-store"
+            return response
+        return await self._fetch(request, name)
 
     # -- HTTP --------------------------------------------------------------------------
-    async def _fetch(self, request: Request, path: str) -> Response:
+    async def _fetch(self, request: Request, name: str) -> Response:
+        """viser's answer for the file ``name``, from a cache bounded by the files viser
+        has (and :data:`MAX_CACHE_BYTES`)."""
         gzip = "gzip" in request.headers.get("Accept-Encoding", "")
-        key = (path, gzip)
+        key = (name, gzip)
         cached = self._cache.get(key)
         if cached is not None:
+            self._cache.move_to_end(key)
             return cached
         try:
-            response = await asyncio.wait_for(self._get(path, gzip), UPSTREAM_TIMEOUT)
+            response = await asyncio.wait_for(self._get("/" + name, gzip), UPSTREAM_TIMEOUT)
         except (TimeoutError, OSError, ValueError) as exc:
             return Response(502, "Bad Gateway", Headers({"Content-Type": "text/plain"}),
                             f"502 viser did not answer: {exc}\n".encode())
         response.headers["X-Frame-Options"] = "SAMEORIGIN"
         response.headers["Content-Security-Policy"] = "frame-ancestors 'self'"
         response.headers["Cache-Control"] = "no-store"
-        if response.status_code == 200:
+        for k, v in SAFE_HEADERS.items():
+            response.headers[k] = v
+        size = len(response.body or b"")
+        if response.status_code == 200 and size <= MAX_CACHE_BYTES:
             self._cache[key] = response
+            self._cache_bytes += size
+            while self._cache_bytes > MAX_CACHE_BYTES:
+                _, old = self._cache.popitem(last=False)
+                self._cache_bytes -= len(old.body or b"")
         return response
 
     async def _get(self, path: str, gzip: bool) -> Response:
@@ -360,11 +496,24 @@ class Gate:
                 await conn.send(message)
 
     async def _up(self, conn, upstream, uploads: _Uploads, peer: tuple) -> None:
+        now = time.monotonic()
+        messages = _Budget(MESSAGE_RATE, MESSAGE_BURST, now)
+        size = _Budget(BYTE_RATE, BYTE_BURST, now)
         with contextlib.suppress(websockets.exceptions.ConnectionClosed):
             async for message in conn:
+                now = time.monotonic()
+                wait = max(messages.take(1.0, now), size.take(len(message), now))
+                if wait > 0:  # over its budget: this connection alone is read slower
+                    self.stats.throttled += 1
+                    await asyncio.sleep(wait)
                 if isinstance(message, bytes) and not self._pass_upload(message, uploads, peer):
                     continue
                 await upstream.send(message)
+
+    def _limit_of(self, peer: tuple, component: str) -> int:
+        """The largest upload the button ``component`` of ``peer``'s tab takes."""
+        own = self.upload_limit(peer, component) if self.upload_limit is not None else None
+        return self.max_upload if own is None else min(self.max_upload, own)
 
     def _pass_upload(self, raw: bytes, uploads: _Uploads, peer: tuple) -> bool:
         """False for a message of an upload that is (or was just) refused."""
@@ -387,14 +536,15 @@ class Gate:
             return False  # a public tunnel to viser's own port would go round the gate
         if isinstance(msg, FileTransferStartUpload):
             too_many = len(uploads.left) >= MAX_UPLOADS_IN_FLIGHT
-            if msg.size_bytes > self.max_upload or msg.size_bytes < 0 or too_many or \
+            limit = self._limit_of(peer, str(msg.source_component_uuid))
+            if msg.size_bytes > limit or msg.size_bytes < 0 or too_many or \
                     msg.part_count > msg.size_bytes // UPLOAD_PART_BYTES + 1:
                 uploads.refused.add(msg.transfer_uuid)
                 self.stats.uploads_refused += 1
                 if self.on_upload_refused is not None:
                     asyncio.get_running_loop().run_in_executor(
                         None, self.on_upload_refused, peer, str(msg.filename)[:200],
-                        int(msg.size_bytes))
+                        int(msg.size_bytes), str(msg.source_component_uuid)[:64])
                 return False
             if msg.size_bytes > 0:
                 uploads.left[msg.transfer_uuid] = int(msg.size_bytes)

@@ -10,8 +10,9 @@ job that outlives its time limit is killed the same way and reported as
 :class:`JobTimeout`. So one session's job never waits for another's, and nothing a job
 does can keep the server from stopping. Its children come from a fork server that has
 imported the simulation code once, so a new child starts in milliseconds and shares
-those pages; a child asks the kernel to kill it when its parent (the fork server, which
-ends with the server) goes away, and an idle child exits after :data:`IDLE_EXIT` seconds.
+those pages; a child ends when the server ends, however it ends (a watcher thread on a
+pidfd of the server, :func:`sim.sandbox.die_with`: the fork server, its parent, may
+outlive the server), and an idle child exits after :data:`IDLE_EXIT` seconds.
 """
 
 from __future__ import annotations
@@ -61,18 +62,12 @@ def _mp():
         return _context
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 def _runner_child(conn, parent_pid: int) -> None:  # pragma: no cover - runs in the child
-    _die_with_parent()
+    from sim.sandbox import die_with
+
+    # the fork server is this child's parent, not the server: PR_SET_PDEATHSIG alone
+    # would let it outlive a kill -9 of the server; die_with watches the server itself
+    die_with(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops its children itself
     with contextlib.suppress(OSError):
         os.nice(10)
@@ -264,6 +259,14 @@ def simulate_job(config):
     from sim.simulate import simulate
 
     return simulate(config)
+
+
+def track_job(config, spec):
+    """A Path-mode run (``spec``: :class:`app.panels.path.PathSpec`) too heavy for the
+    server's own threads."""
+    from sim.track import track
+
+    return track(config, spec.build(config))
 
 
 def _reap(proc) -> None:

@@ -19,7 +19,8 @@ from .jobs import JobRunner, kill_all  # noqa: F401 - kill_all: the server's las
 
 #: Time limit of a job [s], by the name of the function it runs; others get DEFAULT_LIMIT.
 LIMITS = {"analysis_report": 90.0, "tune": 300.0, "tune_job": 300.0, "fit_job": 300.0,
-          "map_view": 300.0, "robust": 300.0, "simulate_job": 30.0}
+          "map_view": 300.0, "robust": 300.0, "simulate_job": 30.0,
+          "track_job": 30.0}
 DEFAULT_LIMIT = 120.0
 
 

@@ -117,8 +117,18 @@ class Dashboard:
                 asyncio.run_coroutine_threadsafe(conn.close(1008, "not through the gate"),
                                                  loop)
 
-    def upload_refused(self, peer: tuple, filename: str, size: int) -> None:
-        """The gate dropped an upload announced as ``size`` bytes: tell that tab."""
+    def upload_limit(self, peer: tuple, component: str) -> int | None:
+        """The limit of the upload button ``component`` in ``peer``'s tab (None when
+        unknown: the gate's largest). Called on the gate's loop: never waits."""
+        with self._lock:
+            cid = next((c for c, p in self._peer_of.items() if p == tuple(peer)), None)
+            session = self.sessions.get(cid) if cid is not None else None
+        return session.upload_limit(component) if session is not None else None
+
+    def upload_refused(self, peer: tuple, filename: str, size: int,
+                       component: str = "") -> None:
+        """The gate dropped an upload announced as ``size`` bytes: tell that tab's
+        panel whose button it was."""
         with self._lock:
             cid = next((c for c, p in self._peer_of.items() if p == tuple(peer)), None)
             # a tab can upload while its session is still being built: wait for it
@@ -126,7 +136,7 @@ class Dashboard:
                                 or cid not in self._peer_of, timeout=UPLOAD_NOTICE_WAIT)
             session = self.sessions.get(cid) if cid is not None else None
         if session is not None:
-            session.upload_refused(filename, size)
+            session.upload_refused(filename, size, component)
 
     def close(self) -> None:
         with self._lock:
@@ -140,10 +150,14 @@ def _exit_after(seconds: float) -> threading.Timer:
     """End the process in ``seconds`` unless it has ended by then (a daemon timer)."""
 
     def force() -> None:
+        from sim.sandbox import remove_own_tempdirs
+
         from . import jobs
 
         with contextlib.suppress(Exception):
             jobs.kill_all()
+        with contextlib.suppress(Exception):
+            remove_own_tempdirs()
         print("omnituner: stopped (forced: threads were still busy)", flush=True)
         os._exit(0)
 
@@ -151,6 +165,82 @@ def _exit_after(seconds: float) -> threading.Timer:
     t.daemon = True
     t.start()
     return t
+
+
+#: The watchdog's program: it waits on the read end of the server's signal wakeup pipe;
+#: a SIGINT or SIGTERM byte starts the clock, and if the pipe has not closed (the
+#: server ended) WATCHDOG_KILL seconds later, it sends the server SIGKILL.
+_WATCHDOG = r"""
+import os, select, signal, sys, time
+fd, pid, after = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+while True:
+    got = os.read(fd, 256)
+    if not got:
+        sys.exit(0)
+    if signal.SIGINT in got or signal.SIGTERM in got:
+        break
+end = time.monotonic() + after
+while (left := end - time.monotonic()) > 0:
+    if select.select([fd], [], [], left)[0] and not os.read(fd, 256):
+        sys.exit(0)
+try:
+    os.kill(pid, signal.SIGKILL)
+except ProcessLookupError:
+    pass
+"""
+#: SIGKILL from the watchdog this long after SIGINT or SIGTERM [s]: whatever holds the
+#: server's interpreter (a C call that never lets go of the GIL), it ends by then.
+WATCHDOG_KILL = 4.6
+
+
+def start_watchdog() -> object | None:
+    """A small process that ends the server :data:`WATCHDOG_KILL` seconds after a
+    SIGINT or SIGTERM, however stuck the server is (main thread only).
+
+    CPython's C-level signal handler writes the signal's number to the wakeup fd
+    (``signal.set_wakeup_fd``) without the GIL, so the watchdog hears of the signal even
+    when no Python code of the server can run. It ends by itself when the server ends
+    (its pipe closes)."""
+    import subprocess
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    try:
+        proc = subprocess.Popen([sys.executable, "-I", "-c", _WATCHDOG, str(r),
+                                 str(os.getpid()), str(WATCHDOG_KILL)], pass_fds=(r,),
+                                stdin=subprocess.DEVNULL, start_new_session=False)
+    except OSError:
+        os.close(r)
+        os.close(w)
+        return None
+    os.close(r)
+    signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    return proc
+
+
+def ssl_context(certfile: str | None, keyfile: str | None):
+    """A server TLS context from ``--certfile``/``--keyfile`` (None without them)."""
+    if certfile is None and keyfile is None:
+        return None
+    if not certfile or not keyfile:
+        raise OmnitunerError("--certfile and --keyfile go together: give both")
+    import ssl
+
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    ctx.minimum_version = ssl.TLSVersion.TLSv1_2
+    for flag, path in (("--certfile", certfile), ("--keyfile", keyfile)):
+        if not Path(path).is_file():
+            raise OmnitunerError(f"{flag} {path}: no such file")
+    try:
+        ctx.load_cert_chain(certfile, keyfile)
+    except (ssl.SSLError, OSError, ValueError) as exc:
+        raise OmnitunerError(f"--certfile/--keyfile: cannot load the certificate and key "
+                             f"({getattr(exc, 'reason', None) or exc})") from None
+    return ctx
 
 
 def resolve_token(host: str, token: str | None) -> str | None:
@@ -194,20 +284,26 @@ class Running:
 
 def start(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | Path | None = None,
           token: str | None = None, allow_origins: tuple[str, ...] = (),
-          exact_port: bool = False) -> Running:
+          exact_port: bool = False, certfile: str | None = None,
+          keyfile: str | None = None) -> Running:
     """Start viser on a loopback ephemeral port and the gate on ``host:port`` (or the
-    next free port after a busy one, unless ``exact_port``)."""
+    next free port after a busy one, unless ``exact_port``); HTTPS with ``certfile`` and
+    ``keyfile``."""
     if not 0 < port < 65536:
         raise OmnitunerError(f"--port must be between 1 and 65535 (got {port})")
-    from .gate import Gate, bind
+    from .gate import Gate, bind, served_files
 
     token = resolve_token(host, token)
+    tls = ssl_context(certfile, keyfile)
     # fails at once, with a message, on a bad or foreign address (or a busy exact port)
     sock = bind(host, port, exact_port)
     try:
         import viser
 
-        from .panels.presets import MAX_UPLOAD_BYTES
+        from sim.track import MAX_PATH_BYTES
+
+        from .panels.presets import MAX_UPLOAD_BYTES as PRESET_BYTES
+        from .panels.robot_data import MAX_UPLOAD_BYTES as LOG_BYTES
 
         # python-control takes about 2 s to import: now, not in the first tab's session
         threading.Thread(target=lambda: __import__("control"), daemon=True).start()
@@ -216,8 +312,14 @@ def start(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | Path | N
                                        verbose=False, label="omnituner")
         server.scene.set_up_direction("+z")
         dashboard = Dashboard(server, Path(presets_dir) if presets_dir else None)
+        root = getattr(server._websock_server, "_http_server_root", None)
+        # the largest upload any panel takes; each button's own limit comes from its tab
         gate = Gate(sock, server.get_port(), token, tuple(allow_origins),
-                    max_upload=MAX_UPLOAD_BYTES, on_upload_refused=dashboard.upload_refused)
+                    max_upload=max(PRESET_BYTES, LOG_BYTES, MAX_PATH_BYTES),
+                    on_upload_refused=dashboard.upload_refused,
+                    upload_limit=dashboard.upload_limit,
+                    files=served_files(Path(root)) if root is not None else None,
+                    ssl_context=tls)
         dashboard.gate = gate
         gate.start()
     except BaseException:
@@ -226,13 +328,15 @@ def start(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | Path | N
     shown = "127.0.0.1" if host in ("0.0.0.0", "", "::") else host
     shown = f"[{shown}]" if ":" in shown else shown
     query = f"/?token={token}" if token else ""
-    return Running(server, dashboard, gate, f"http://{shown}:{gate.port}{query}")
+    scheme = "https" if tls is not None else "http"
+    return Running(server, dashboard, gate, f"{scheme}://{shown}:{gate.port}{query}")
 
 
 def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = None,
           ready: threading.Event | None = None, stop: threading.Event | None = None,
           token: str | None = None, allow_origins: tuple[str, ...] = (),
-          exact_port: bool = False) -> int:
+          exact_port: bool = False, certfile: str | None = None,
+          keyfile: str | None = None) -> int:
     """Run the dashboard until SIGINT or SIGTERM (or ``stop`` is set).
 
     ``exact_port``: the user named ``port``, so a busy one is an error rather than a
@@ -250,7 +354,9 @@ def serve(host: str = "127.0.0.1", port: int = 8080, presets_dir: str | None = N
 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, on_signal)
-    running = start(host, port, presets_dir, token, allow_origins, exact_port)
+        start_watchdog()  # and if the orderly and the forced stop both cannot run
+    running = start(host, port, presets_dir, token, allow_origins, exact_port, certfile,
+                    keyfile)
     if running.gate.port != port:
         print(f"omnituner: port {port} is busy, using {running.gate.port}", file=sys.stderr)
     print(f"omnituner dashboard: {running.url}", flush=True)

@@ -29,12 +29,13 @@ from sim.config import Config, StepConfig
 from sim.errors import OmnitunerError
 from sim.library import PresetLibrary
 from sim.limit import settle_time
+from sim.limits import LIMITS
 from sim.presets import DEFAULT_PRESET
 from sim.robotlog import RobotLog
 from sim.simulate import SimResult, check_budget, integration_steps, simulate
-from sim.track import TrackResult, track
+from sim.track import MAX_PATH_BYTES, TrackResult, track
 
-from .jobs import JobCancelled, simulate_job
+from .jobs import JobCancelled, simulate_job, track_job
 from .offload import Offloader
 from .panels._widgets import Inputs, install_commit_script
 from .panels.analysis import AnalysisPanel
@@ -347,6 +348,7 @@ class TuningSession:
             return
         if self.offload is not None:
             self.offload.cancel(simulate_job, below=seq)  # a heavy run of older settings
+            self.offload.cancel(track_job, below=seq)
         self.envelopes.schedule()
 
     def _gain_span(self, loop: str) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -435,9 +437,17 @@ class TuningSession:
             step = self.preset_config.step
         x0, y0, th0 = (float(v) for v in log.pose[0])
         target = step.target if log.target is None else tuple(float(v) for v in log.target[-1])
+        # a log longer (or shorter) than a step may be is shown over the longest (shortest)
+        # step; the fit itself uses the whole log
+        span = LIMITS["step.duration"]
+        duration = min(max(float(log.t[-1]), span.lo), span.hi)
+        try:
+            shown = StepConfig(start=(x0, y0, math.remainder(th0, 2 * math.pi)),
+                               target=target, duration=duration)
+        except OmnitunerError:  # a start or target outside the field: keep the step's
+            shown = replace(step, duration=duration)
         with self._bulk_update():
-            self.step.show(StepConfig(start=(x0, y0, math.remainder(th0, 2 * math.pi)),
-                                      target=target, duration=float(log.t[-1])))
+            self.step.show(shown)
 
     def _accept_identified(self, values: dict[str, float], result, source: str) -> None:
         """Put fitted values into the Motor, Robot and Plant folders, marked identified."""
@@ -545,8 +555,13 @@ class TuningSession:
                 return View(config=config, seq=seq,
                             result=self.offload.run(simulate_job, config, ticket=seq))
             return View(config=config, result=simulate(config), seq=seq)
+        # the same budget and the same per-session job process as a step response
+        check_budget(config)
         path = spec.build(config)
-        run = track(config, path)
+        if self.offload is not None and integration_steps(config) > IN_THREAD_STEPS:
+            run = self.offload.run(track_job, config, spec, ticket=seq)
+        else:
+            run = track(config, path)
         return PathView(config=config, track=run, path_name=path.name,
                         xy=xy_image(run.reference, run.pose), seq=seq)
 
@@ -664,10 +679,34 @@ class TuningSession:
                 self.analysis.schedule()
                 self.frequency.schedule()
 
-    def upload_refused(self, filename: str, size: int) -> None:
-        """The server dropped an upload from this tab at its announced size."""
-        if not self.closed and hasattr(self, "presets"):
-            self.presets.refused(filename, size)
+    def _uploads(self) -> dict[str, tuple[int, object]]:
+        """Each upload button's uuid: (its limit [bytes], the panel that owns it)."""
+        from .panels.presets import MAX_UPLOAD_BYTES as PRESET_BYTES
+        from .panels.robot_data import MAX_UPLOAD_BYTES as LOG_BYTES
+
+        out: dict[str, tuple[int, object]] = {}
+        for name, limit in (("presets", PRESET_BYTES), ("robot_data", LOG_BYTES),
+                            ("path", MAX_PATH_BYTES)):
+            panel = getattr(self, name, None)
+            button = getattr(panel, "upload", None)
+            if button is not None:
+                out[str(button._impl.uuid)] = (limit, panel)
+        return out
+
+    def upload_limit(self, component: str) -> int | None:
+        """The largest upload the button ``component`` takes (None: not one of ours)."""
+        own = self._uploads().get(component)
+        return None if own is None else own[0]
+
+    def upload_refused(self, filename: str, size: int, component: str = "") -> None:
+        """The server dropped an upload from this tab at its announced size: the panel
+        whose button it was says so (the Presets folder when that is unknown)."""
+        if self.closed:
+            return
+        own = self._uploads().get(component)
+        panel = own[1] if own is not None else getattr(self, "presets", None)
+        if panel is not None:
+            panel.refused(filename, size)  # type: ignore[attr-defined]
 
     def close(self) -> None:
         """Stop the workers and kill the job processes; safe on a half-built session."""

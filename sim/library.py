@@ -48,6 +48,11 @@ def default_library_dir() -> Path:
     return Path(base) / "omnituner" / "presets"
 
 
+#: Names Windows reserves for devices, with any extension (``NUL.json`` is ``NUL``).
+RESERVED = frozenset({"CON", "PRN", "AUX", "NUL", "CONIN$", "CONOUT$",
+                      *(f"COM{i}" for i in range(10)), *(f"LPT{i}" for i in range(10))})
+
+
 def check_name(name: str) -> str:
     """The name, stripped, if it is a safe preset name; else a PresetError saying why."""
     if not isinstance(name, str):
@@ -66,6 +71,12 @@ def check_name(name: str) -> str:
     if not _NAME.match(name):
         raise PresetError(f"preset name {name!r} may hold only letters, digits, space, "
                           "'_', '-' and '.'")
+    if name.endswith((".", " ")):
+        raise PresetError(f"preset name {name!r} must not end with a dot or a space "
+                          "(Windows drops them: two names would be one file)")
+    if name.split(".")[0].strip().upper() in RESERVED:
+        raise PresetError(f"preset name {name!r} is a device name on Windows "
+                          f"({', '.join(sorted(RESERVED)[:6])} …); choose another")
     return name
 
 

@@ -127,16 +127,29 @@ def read_text_file(path: str | Path, limit: int = MAX_PRESET_BYTES) -> str:
     return files.read_text_file(path, limit, PresetError)
 
 
+#: Longest preset path, and longest part of one, the system can look up [chars, bytes].
+MAX_PATH_CHARS = 4096
+MAX_NAME_BYTES = 250
+
+
 def read_preset(name_or_path: str | Path) -> dict[str, Any]:
     """A built-in preset by name, or a preset file by path."""
     text_name = str(name_or_path)
     path = Path(text_name)
-    if not (path.suffix == ".json" or "/" in text_name or os.path.lexists(path)):
-        candidate = builtin_dir() / f"{text_name}.json"
-        if not candidate.is_file():
-            raise PresetError(f"no preset named {text_name!r}; built-in presets are "
-                              f"{', '.join(builtin_names())}")
-        path = candidate
+    # a name or path the system cannot even look up (a 5000-character name) is one line
+    if len(text_name) > MAX_PATH_CHARS or any(len(os.fsencode(part)) > MAX_NAME_BYTES
+                                               for part in path.parts):
+        raise PresetError(f"preset name or path {text_name[:40]!r}… is too long "
+                          f"({len(text_name)} characters)")
+    try:
+        if not (path.suffix == ".json" or "/" in text_name or os.path.lexists(path)):
+            candidate = builtin_dir() / f"{text_name}.json"
+            if not candidate.is_file():
+                raise PresetError(f"no preset named {text_name!r}; built-in presets are "
+                                  f"{', '.join(builtin_names())}")
+            path = candidate
+    except OSError as exc:
+        raise PresetError(f"preset {text_name[:60]!r}: {exc.strerror or exc}") from None
     return parse_preset_text(read_text_file(path), str(path))
 
 

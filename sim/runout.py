@@ -58,13 +58,20 @@ def formula_applies(radius_mm: float, rollers: int, half_gap_mm: float = 2.0) ->
     return math.pi / rollers - half_gap_mm / radius_mm >= half_gap_mm / radius_mm
 
 
+#: Beyond this many rollers the floor is not reported (no wheel has them) [-].
+MAX_FLOOR_ROLLERS = 1e9
+
+
 def runout_floor(radius_mm: float, half_gap_mm: float = 2.0) -> tuple[int, float] | None:
     """(n, run-out [mm]) where flat-chord rollers stop helping: from n rollers on a gap
     is wider than a roller, the hub rests in the gaps and the run-out stays at
     ``R (1 - cos(c/R))`` however many rollers are added. None without gaps (c = 0)."""
     if half_gap_mm <= 0:
         return None
-    n = math.floor(math.pi * radius_mm / (2.0 * half_gap_mm)) + 1  # pi/n < 2c/R
+    ratio = math.pi * radius_mm / (2.0 * half_gap_mm)
+    if not math.isfinite(ratio) or ratio > MAX_FLOOR_ROLLERS:  # a gap of 5e-324 mm, say
+        return None  # no wheel has that many rollers: there is no floor to reach
+    n = math.floor(ratio) + 1  # pi/n < 2c/R
     return n, radius_mm * (1.0 - math.cos(half_gap_mm / radius_mm))
 
 

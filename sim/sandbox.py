@@ -204,14 +204,46 @@ def _mb(n: int) -> str:
     return f"{n / 1e6:.0f} MB"
 
 
+def _watch(proc, parent, tmp: Path, limits: Limits, error: type[OmnitunerError], what: str,
+           cancelled: Callable[[], bool] | None) -> tuple[str, Any]:
+    """The child's answer; ``error`` once a limit is hit or ``cancelled()``."""
+    deadline = time.monotonic() + START_LIMIT + limits.seconds
+    next_du = 0.0
+    while True:
+        if parent.poll(POLL):
+            try:
+                kind, value = parent.recv()
+            except (EOFError, OSError):
+                proc.join(1)
+                raise error(f"{what}: the process ended unexpectedly (exit code "
+                            f"{proc.exitcode})") from None
+            if kind != "started":
+                return kind, value
+            deadline = time.monotonic() + limits.seconds
+            continue
+        now = time.monotonic()
+        if cancelled is not None and cancelled():
+            raise error(f"{what}: cancelled")
+        if now > deadline:
+            raise error(f"{what}: stopped after {limits.seconds:g} s (the time limit)")
+        if now >= next_du:
+            next_du = now + 0.2
+            if _folder_bytes(str(tmp)) > limits.temp_bytes:
+                raise error(f"{what}: stopped: it wrote more than "
+                            f"{_mb(limits.temp_bytes)} of temporary files")
+        if not proc.is_alive() and not parent.poll(0):
+            raise error(f"{what}: the process ended unexpectedly (exit code "
+                        f"{proc.exitcode})")
+
+
 def run_bounded(fn: Callable[..., Any], *args: Any, limits: Limits = Limits(),
                 error: type[OmnitunerError] = OmnitunerError, what: str = "the job",
                 cancelled: Callable[[], bool] | None = None, context: Any = None) -> Any:
     """``fn(*args)`` in a bounded child process (module docstring); its result, or its
     exception raised here. ``fn``, ``args`` and the result must pickle.
 
-    Raises ``error`` naming ``what`` when a limit is hit, and
-    :class:`~sim.errors.OmnitunerError`-derived ``error`` when ``cancelled()``."""
+    Raises ``error`` naming ``what`` when a limit is hit or ``cancelled()`` says so.
+    ``context``: the multiprocessing context (default: a fork server)."""
     ctx = context or multiprocessing.get_context("forkserver")
     tmp = private_tempdir("job")
     parent, child = ctx.Pipe(duplex=False)
@@ -220,33 +252,7 @@ def run_bounded(fn: Callable[..., Any], *args: Any, limits: Limits = Limits(),
     try:
         proc.start()
         child.close()
-        deadline = time.monotonic() + START_LIMIT + limits.seconds
-        next_du = 0.0
-        while True:
-            if parent.poll(POLL):
-                try:
-                    kind, value = parent.recv()
-                except (EOFError, OSError):
-                    proc.join(1)
-                    raise error(f"{what}: the process ended unexpectedly (exit code "
-                                f"{proc.exitcode})") from None
-                if kind != "started":
-                    break
-                deadline = time.monotonic() + limits.seconds
-                continue
-            now = time.monotonic()
-            if cancelled is not None and cancelled():
-                raise error(f"{what}: cancelled")
-            if now > deadline:
-                raise error(f"{what}: stopped after {limits.seconds:g} s (the time limit)")
-            if now >= next_du:
-                next_du = now + 0.2
-                if _folder_bytes(str(tmp)) > limits.temp_bytes:
-                    raise error(f"{what}: stopped: it wrote more than "
-                                f"{_mb(limits.temp_bytes)} of temporary files")
-            if not proc.is_alive() and not parent.poll(0):
-                raise error(f"{what}: the process ended unexpectedly (exit code "
-                            f"{proc.exitcode})")
+        kind, value = _watch(proc, parent, tmp, limits, error, what, cancelled)
     finally:
         with contextlib.suppress(Exception):
             proc.kill()

@@ -104,18 +104,13 @@ def read_path_csv(source: str | FilePath) -> Path:
     A header row naming those columns is optional; blank lines and lines starting with
     ``#`` are skipped. Values are read as numbers only.
     """
+    from .files import read_regular_file
+
     name = str(source)
-    try:
-        with open(source, "rb") as f:
-            raw = f.read(MAX_PATH_BYTES + 1)
-    except FileNotFoundError:
-        raise PathError(f"path file {name} does not exist") from None
-    except IsADirectoryError:
-        raise PathError(f"path file {name} is a folder, not a CSV file") from None
-    except OSError as exc:
-        raise PathError(f"cannot read path file {name}: {exc.strerror or exc}") from None
-    if len(raw) > MAX_PATH_BYTES:
-        raise PathError(f"path file {name} is larger than {MAX_PATH_BYTES // 1_000_000} MB")
+    if not FilePath(source).exists():
+        raise PathError(f"path file {name} does not exist")
+    # the one safe reader: a FIFO or a device is refused before a byte is read
+    raw = read_regular_file(source, MAX_PATH_BYTES, PathError)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -232,8 +227,13 @@ def tracking_errors(pose: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray
 
 
 def track(config: Config, path: Path) -> TrackResult:
-    """Run ``config``'s controller along ``path`` for ``step.duration`` (module docstring)."""
-    from .simulate import Camera  # the step response's own camera model
+    """Run ``config``'s controller along ``path`` for ``step.duration`` (module docstring).
+
+    Refused, as a step response is, over the integration step budget
+    (:func:`sim.simulate.check_budget`): a run along a path costs the same steps."""
+    from .simulate import Camera, check_budget  # the step response's own camera model
+
+    check_budget(config)
 
     T = config.controller.period
     n = config.samples + 1

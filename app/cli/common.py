@@ -169,16 +169,26 @@ def has_box(args: argparse.Namespace) -> bool:
     return bool(args.vary or getattr(args, "vary_from", None))
 
 
+#: Largest JSON file a flag reads [bytes] (a fit's result is a few kB).
+MAX_JSON_BYTES = 5_000_000
+
+
 def read_json(path: str, flag: str) -> Any:
     """A JSON file, or a one-line error naming ``flag`` and what is wrong."""
     from sim.errors import OmnitunerError
+    from sim.files import read_text_file
 
+    # the one safe reader: regular files only, size first, never blocking
     try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except OSError as exc:
-        raise OmnitunerError(f"{flag}: cannot read {path}: {exc.strerror}") from None
-    except (ValueError, UnicodeDecodeError) as exc:
+        text = read_text_file(path, MAX_JSON_BYTES, OmnitunerError)
+    except OmnitunerError as exc:
+        raise OmnitunerError(f"{flag} {exc}") from None
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise OmnitunerError(f"{flag}: {path} nests too deeply to be a result of "
+                             "omnituner") from None
+    except ValueError as exc:
         raise OmnitunerError(f"{flag}: {path} is not JSON: {str(exc).splitlines()[0]}") \
             from None
 

@@ -77,6 +77,7 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     out = Path(args.output)
+    _check_output(out)
     try:
         atomic_write(out.parent if str(out.parent) else Path("."), out.name, text,
                      make_folder=False)
@@ -84,6 +85,28 @@ def cmd_preset_export(args: argparse.Namespace) -> int:
         raise OmnitunerError(f"cannot write {out}: {exc.strerror or exc}") from None
     print(f"wrote {out}", file=sys.stderr)
     return 0
+
+
+def _check_output(out) -> None:
+    """``-o`` must be a regular file or a new path: never a device, a FIFO, a folder or a
+    symlink (the rename would replace it: as root, ``-o /dev/null`` would replace
+    ``/dev/null``)."""
+    import os
+    import stat
+
+    try:
+        st = os.lstat(out)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise OmnitunerError(f"-o {out}: {exc.strerror or exc}") from None
+    if stat.S_ISLNK(st.st_mode):
+        raise OmnitunerError(f"-o {out}: is a symbolic link; give the file it points to")
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(
+            st.st_mode) else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(
+            st.st_mode) else "not a regular file")
+        raise OmnitunerError(f"-o {out}: is {kind}; write to a regular file or a new path")
 
 
 def register(sub) -> None:

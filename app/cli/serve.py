@@ -25,10 +25,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
                 from None
     presets = args.presets or os.environ.get("OMNITUNER_PRESETS") or None
     token = args.token if args.token is not None else os.environ.get("OMNITUNER_TOKEN")
+    if args.token_file is not None:
+        from sim.files import read_text_file
+
+        if args.token is not None:
+            raise OmnitunerError("give --token or --token-file, not both")
+        token = read_text_file(args.token_file, 4096, OmnitunerError).strip()
+        if not token:
+            raise OmnitunerError(f"--token-file {args.token_file}: the file is empty")
     # a port named with --port is that port or an error; the default (8080 or
     # $OMNITUNER_PORT) moves on to the next free port when it is busy
     return serve(host=host, port=port, presets_dir=presets, token=token,
-                 allow_origins=tuple(args.allow_origin), exact_port=args.port is not None)
+                 allow_origins=tuple(args.allow_origin), exact_port=args.port is not None,
+                 certfile=args.certfile, keyfile=args.keyfile)
 
 
 def register(sub) -> None:
@@ -46,6 +55,14 @@ def register(sub) -> None:
                    help="token every request must present (default $OMNITUNER_TOKEN; "
                    "generated and printed in the URL when serving beyond loopback; "
                    "optional on loopback)")
+    p.add_argument("--token-file", default=None, metavar="PATH",
+                   help="read the token from this file (it then is not in the process "
+                   "list, as --token would be)")
+    p.add_argument("--certfile", default=None, metavar="PEM",
+                   help="serve HTTPS with this certificate (chain), with --keyfile; the "
+                   "cookie is then Secure and __Host-")
+    p.add_argument("--keyfile", default=None, metavar="PEM",
+                   help="the private key of --certfile")
     p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                    help="another origin whose pages may use the dashboard, e.g. "
                    "https://lab.example:8443 (repeatable)")

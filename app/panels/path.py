@@ -82,6 +82,12 @@ class PathPanel:
         with self._page():
             self.message.content = content
 
+    def refused(self, filename: str, size: int) -> None:
+        """An upload the server refused at its announced size, before receiving it."""
+        self._say(f'<div id="ot-path-message" style="color:#a4161a;font-size:0.85em">'
+                  f"{html.escape(filename)}: {size / 1e6:.1f} MB is over the "
+                  f"{MAX_PATH_BYTES / 1e6:g} MB limit for a path; not received</div>")
+
     def _uploaded(self) -> None:
         f = self.upload.value
         try:

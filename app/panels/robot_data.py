@@ -114,6 +114,11 @@ class RobotDataPanel:
                                      f"{html.escape(text)}</div>")
 
     # -- loading -------------------------------------------------------------------------
+    def refused(self, filename: str, size: int) -> None:
+        """An upload the server refused at its announced size, before receiving it."""
+        self._say(f"{Path(filename).name}: {size / 2**20:.1f} MB is over the "
+                  f"{MAX_UPLOAD_BYTES // 2**20} MB limit for a log; not received", error=True)
+
     def _uploaded(self) -> None:
         f = self.upload.value
         size = len(f.content)
