@@ -48,6 +48,21 @@ def status(url: str, headers: dict | None = None) -> tuple[int, dict, bytes]:
         return e.code, dict(e.headers), e.read()
 
 
+class _NoRedirect(urllib.request.HTTPRedirectHandler):
+    def redirect_request(self, *a, **k):
+        return None
+
+
+def no_redirect(url: str, headers: dict | None = None) -> tuple[int, dict, bytes]:
+    """(status, headers, body) of ``url`` itself, a redirect not followed."""
+    opener = urllib.request.build_opener(_NoRedirect)
+    try:
+        with opener.open(urllib.request.Request(url, headers=headers or {}), timeout=20) as r:
+            return r.status, dict(r.headers), r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, dict(e.headers), e.read()
+
+
 def base(s: Server) -> str:
     return f"http://127.0.0.1:{s.port}"
 
@@ -100,10 +115,12 @@ def test_without_the_token_http_and_websocket_get_403(token_server):
 
 
 def test_with_the_token_the_page_and_websocket_open(token_server):
-    code, headers, body = status(token_server.url)
-    assert code == 200 and b"<html" in body[:2000].lower()
+    code, headers, _ = no_redirect(token_server.url)
+    assert code == 303 and headers["Location"] == "/"  # the token leaves the address bar
     cookie = headers["Set-Cookie"].split(";")[0]
-    assert cookie == f"omnituner-token-{token_server.port}={TOKEN}"
+    name, value = cookie.split("=", 1)
+    assert name == f"omnituner-session-{token_server.port}"
+    assert TOKEN not in value  # a derived credential, not the token (issue 26 item 4)
     assert "HttpOnly" in headers["Set-Cookie"] and "SameSite=Strict" in headers["Set-Cookie"]
     # the cookie alone is enough afterwards, for the page and for its websocket
     assert status(base(token_server) + "/", {"Cookie": cookie})[0] == 200
@@ -122,7 +139,8 @@ def test_beyond_loopback_a_token_is_generated_and_required(tmp_path):
         m = re.search(r"\?token=([0-9a-f]{48})$", s.url)
         assert m, s.url
         assert status(base(s) + "/")[0] == 403
-        assert status(base(s) + f"/?token={m.group(1)}")[0] == 200
+        assert no_redirect(base(s) + f"/?token={m.group(1)}")[0] == 303
+        assert status(base(s) + "/", {"Authorization": f"token {m.group(1)}"})[0] == 200
         assert ws_refused(base(s)) == 403
     finally:
         s.stop()
