@@ -32,8 +32,10 @@ from sim.errors import OmnitunerError
 IDLE_EXIT = 30.0
 #: How often a waiting runner looks for cancellation [s].
 POLL = 0.05
-#: Modules the fork server imports once for every child.
-PRELOAD = ["sim.simulate", "sim.analysis", "sim.tuning", "sim.identify", "numpy", "scipy.linalg"]
+#: Modules the fork server imports once for every child (the guard first: it ends the
+#: fork server with the server, even while the others are still being imported).
+PRELOAD = ["app._forkserver_guard", "sim.simulate", "sim.analysis", "sim.tuning",
+           "sim.identify", "numpy", "scipy.linalg"]
 
 _context_lock = threading.Lock()
 _context = None
