@@ -686,6 +686,9 @@ def _open_reader(path: Path) -> Iterator[tuple[Any, str]]:
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores(DEFAULT_STORE))
+    from .bagguard import check_storage
+
+    check_storage(path)  # views, triggers and the like refused before rosbags reads it
     try:
         reader = AnyReader([path], default_typestore=store)
         reader.open()
