@@ -53,7 +53,7 @@ from .controller import PDController
 from .errors import ConfigError, LogError, OmnitunerError
 from .limits import LIMITS
 from .plants import PARAM_KEYS, TRACTION_PARAM_KEYS, member_config
-from .robotlog import RobotLog
+from .robotlog import RobotLog, make_log
 from .simulate import replay_batch, simulate
 
 LATENCY = "plant.camera_latency"
@@ -107,11 +107,29 @@ CHI2_95_1 = 3.841
 EDGE_TOL = 1e-6
 #: A fitted value whose relative std exceeds this gets a warning [-].
 POOR_REL_STD = 0.10
+#: The model's own uncertainty, a std in log(constant) added in quadrature to the
+#: honest std: the rigid body on ideal wheels the fit replays gives effective
+#: constants, which differ from a robot's by what it leaves out in a way no residual
+#: shows (the rollers' mean rolling radius, measured 0.1-0.3 % on the ripple plant:
+#: docs/physics.md, "Honest intervals") [-].
+MODEL_LOG_STD = 0.005
 #: A direction in log-parameter space this uncertain (std, a factor e) is not identified.
 FLAT_LOG_STD = 1.0
 #: A log-std beyond this leaves a value undetermined whatever the directions say [-].
 MAX_LOG_STD = 50.0
 AXES = ("x", "y", "theta")
+#: Share of the log held out by default: the fit sees the first 1 - F [-].
+HOLDOUT = 0.25
+#: Fewest rows a hold-out window must have to be predicted [-].
+MIN_HOLDOUT = 5
+#: The fitted constants must predict the held-out window no worse than the nominal
+#: ones by more than this factor and margin, else the fit fails [-], [m].
+VALIDATION_SLACK = (1.05, 1e-4)
+#: Residuals beyond this many times the stated camera noise make a fit poor [-].
+POOR_NOISE_FACTOR = 2.0
+#: Honest std this many times the white-noise std: the residuals are not white [-].
+POOR_INFLATION = 3.0
+TRUST = ("good", "poor", "fails")
 
 
 @dataclass(frozen=True)
@@ -164,6 +182,14 @@ class IdentifyResult:
     open_loop: bool
     model: str
     simulations: int
+    trust: str = "good"
+    reasons: tuple[str, ...] = ()
+    validation: dict[str, float] | None = None
+    holdout: float = 0.0
+    fit_samples: int = 0
+    latency_profile: tuple[tuple[int, float], ...] = ()
+    latency_edge: bool = False
+    controller: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``omnituner identify --json``."""
@@ -184,6 +210,15 @@ class IdentifyResult:
                     "simulations": self.simulations},
             "combinations": {k: e.to_dict() for k, e in self.combinations.items()},
             "samples": self.samples,
+            "trust": self.trust,
+            "reasons": list(self.reasons),
+            "validation": None if self.validation is None else dict(self.validation),
+            "holdout": {"fraction": self.holdout, "fit_samples": self.fit_samples},
+            "latency_profile": None if not self.latency_profile else [
+                {"frames": f, "cost": c} for f, c in self.latency_profile],
+            "latency_at_edge": self.latency_edge,
+            "plant": self.model,
+            "controller": self.controller,
         }
 
     def fitted_values(self) -> dict[str, float]:
@@ -434,15 +469,100 @@ def _combination_name(v: np.ndarray, names: Sequence[str]) -> str:
                    "/(" + "·".join(den) + ")" if den else "")
 
 
+@dataclass(frozen=True)
+class Honest:
+    """The residual-robust covariance of a fit (:func:`hac_covariance`).
+
+    std: (P,) std of each parameter (log scale for the constants), never below the
+    white-noise std; bandwidth: the Bartlett kernel's lag window [samples]; b: the
+    bandwidth as a fraction of the log; quantile: the 95 % two-sided point used for
+    the intervals (Kiefer-Vogelsang fixed-b, never below Student's t); inflation: the
+    largest ratio of the honest std to the white-noise std [-].
+    """
+
+    std: np.ndarray
+    bandwidth: float
+    b: float
+    quantile: float
+    inflation: float
+
+
+def andrews_bandwidth(g: np.ndarray) -> float:
+    """Andrews' (1991) AR(1) plug-in bandwidth of the Bartlett kernel for the score
+    series ``g`` (n, P): ``1.1447 (α̂ n)^(1/3)``, ``α̂ = Σ 4ρ²σ⁴/((1-ρ)⁶(1+ρ)²) /
+    Σ σ⁴/(1-ρ)⁴``, ρ and σ² the AR(1) coefficient and innovation variance of each
+    column (ρ kept below 0.97 so that a smooth misfit gives a long, finite window)."""
+    n = len(g)
+    num = den = 0.0
+    for col in g.T:
+        c = col - col.mean()
+        ss = float(c[:-1] @ c[:-1])
+        if ss <= 0.0:
+            continue
+        rho = float(np.clip((c[1:] @ c[:-1]) / ss, -0.97, 0.97))
+        s2 = float(np.mean((c[1:] - rho * c[:-1]) ** 2))
+        num += 4 * rho**2 * s2**2 / ((1 - rho) ** 6 * (1 + rho) ** 2)
+        den += s2**2 / (1 - rho) ** 4
+    if den <= 0.0:
+        return 1.0
+    return float(min(n - 1.0, max(1.0, 1.1447 * (num / den * n) ** (1 / 3))))
+
+
+def kv_quantile(b: float) -> float:
+    """95 % two-sided critical value of the t statistic with a Bartlett HAC variance at
+    bandwidth fraction ``b`` (Kiefer and Vogelsang 2005, their fitted polynomial):
+    1.96 at b → 0, growing as the window takes more of the log."""
+    b = min(max(b, 0.0), 1.0)
+    return 1.9600 + 2.9694 * b + 0.4160 * b**2 - 0.5324 * b**3
+
+
+def hac_covariance(Jw: np.ndarray, r: np.ndarray, n: int, s2: float, tq: float) -> Honest:
+    """The sandwich covariance ``A⁻¹ S A⁻¹`` with ``A = JᵀJ`` and ``S`` the Newey-West
+    (Bartlett kernel) long-run covariance of the per-sample scores ``g_k = Σ_axes J_kᵀ
+    r_k`` of the weighted problem, bandwidth by :func:`andrews_bandwidth`.
+
+    White camera noise gives uncorrelated scores, ``S ≈ s² A`` and the usual ``s²
+    A⁻¹``; a model that is not the robot (ripple, slip, a wrong gain) leaves residuals
+    that are correlated in time, and then the scores are too: the sandwich counts that.
+    The std is never below the white-noise one, and the interval uses the fixed-b
+    quantile (the HAC variance at a long window is itself uncertain)."""
+    P = Jw.shape[1]
+    g = (Jw * r[:, None]).reshape(n, -1, P).sum(axis=1)
+    A = Jw.T @ Jw
+    Ainv = np.linalg.pinv(A, rcond=1e-12)
+    classic = np.sqrt(np.maximum(np.diag(Ainv) * s2, 0.0))
+    L = andrews_bandwidth(g)
+    S = g.T @ g
+    for lag in range(1, int(math.ceil(L))):
+        w = 1.0 - lag / L
+        if w <= 0:
+            break
+        G = g[lag:].T @ g[:-lag]
+        S += w * (G + G.T)
+    hac = np.sqrt(np.maximum(np.diag(Ainv @ S @ Ainv), 0.0))
+    std = np.maximum(hac, classic)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(classic > 0, std / np.where(classic > 0, classic, 1.0), 1.0)
+    b = L / n
+    return Honest(std=std, bandwidth=L, b=b, quantile=max(tq, kv_quantile(b)),
+                  inflation=float(np.max(ratio)) if len(ratio) else 1.0)
+
+
 def _estimates(phi: np.ndarray, Jw: np.ndarray, s2: float, tq: float, names: list[str],
-               cont: list[str], structural: bool, base: Config, warnings: list[str]
+               cont: list[str], structural: bool, base: Config, warnings: list[str],
+               honest: Honest | None = None
                ) -> tuple[dict[str, Estimate], dict[str, Estimate], bool]:
     """The fitted values with std and interval (or not determined), the ratios when only
-    those are identifiable, and whether the log identifies the values; appends warnings."""
+    those are identifiable, and whether the log identifies the values; appends warnings.
+    With ``honest``, std and interval are the residual-robust ones."""
     fitted: dict[str, Estimate] = {}
     combos: dict[str, Estimate] = {}
     identifiable = True
     std_phi, flat = _uncertainty(Jw, len(phi), s2)
+    if honest is not None:
+        std_phi = np.where(np.isfinite(std_phi), np.hypot(
+            np.maximum(std_phi, honest.std[:len(phi)]), MODEL_LOG_STD), std_phi)
+        tq = honest.quantile
     weight = np.zeros(len(phi))
     if flat is not None:
         identifiable = False
@@ -490,23 +610,50 @@ def _estimates(phi: np.ndarray, Jw: np.ndarray, s2: float, tq: float, names: lis
     return fitted, combos, identifiable
 
 
+def check_holdout(holdout: float) -> float:
+    """The hold-out share, checked: 0 (none) up to 0.75."""
+    if not isinstance(holdout, (int, float)) or isinstance(holdout, bool) \
+            or not 0.0 <= float(holdout) <= 0.75:
+        raise ConfigError(f"--holdout must be a share of the log between 0 and 0.75 "
+                          f"(got {holdout!r})")
+    return float(holdout)
+
+
+def controller_of(config: Config, source: str = "preset") -> dict[str, Any]:
+    """The controller a fit assumed the log was recorded with (JSON ``controller``)."""
+    c = config.controller
+    return {"position": {"kp": c.position.kp, "kd": c.position.kd, "limit": c.position.limit},
+            "heading": {"kp": c.heading.kp, "kd": c.heading.kd, "limit": c.heading.limit},
+            "mapping": c.mapping, "derivative": c.derivative, "rate_hz": c.rate_hz,
+            "source": source}
+
+
 def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_FIT,
-             progress: Callable[[float, str], None] | None = None) -> IdentifyResult:
+             progress: Callable[[float, str], None] | None = None,
+             holdout: float = HOLDOUT, controller_source: str = "preset") -> IdentifyResult:
     """Fit the keys ``fit`` (of :data:`FIT_KEYS`) of ``config`` to ``log``.
 
     Everything not fitted (gains, mapping, limits, layout, the other constants) is
     taken from ``config``. ``progress(fraction, text)`` is called as the fit runs.
+    The fit sees the first ``1 - holdout`` of the log; the rest is predicted by the
+    replay with the fitted constants and with the nominal ones (``validation``).
+    ``controller_source`` says where the gains came from (recorded in ``controller``).
     """
     keys = parse_fit(fit)
+    holdout = check_holdout(holdout)
     base = log_config(config, log)
     log = log.with_times(np.arange(log.samples) * base.controller.period)
     cont = [k for k in CONTINUOUS_KEYS if k in keys]
     fit_latency = LATENCY in keys
     initial: dict[str, Any] = {k: _value(base, k) for k in keys}
     u, warnings = _known_input(log, base, keys)
+    reasons: list[str] = []
+    full_log = log
+    log = _fit_part(log, holdout, reasons)
+    n_fit = log.samples
     structural = all(k in cont for k in SCALE_KEYS)
     names, phi0, to_params, (lo, hi) = _parametrization(base, cont, structural)
-    prob = _Problem(base, log, u, to_params, progress)
+    prob = _Problem(base, log, u[:n_fit], to_params, progress)
     # the central differences step fd_step either way: keep them inside the ranges (the
     # traction plant builds a Config per member, which refuses a value out of range)
     lo, hi = lo + prob.fd_step, hi - prob.fd_step
@@ -542,12 +689,14 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     fitted: dict[str, Estimate] = {}
     combos: dict[str, Estimate] = {}
     identifiable = True
+    honest = hac_covariance(Jw, r, prob.n, s2, tq)
     if len(phi):
         fitted, combos, identifiable = _estimates(phi, Jw, s2, tq, names, cont, structural,
-                                                  base, warnings)
+                                                  base, warnings, honest)
     final = {k: float(v[0]) for k, v in to_params(phi[None, :]).items()} if len(phi) else {}
+    latency_edge = False
     if fit_latency:
-        fitted[LATENCY] = _latency_estimate(costs, lat)
+        fitted[LATENCY], latency_edge = _latency_result(costs, lat, latencies, honest, reasons)
     if len(phi):
         identifiable &= _check_edges(phi, bounds, names, fitted, warnings)
     if base.plant.traction:
@@ -556,11 +705,14 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
         if MU in fitted and fitted[MU].value is None:
             final.pop(MU, None)  # the config keeps the μ it had, not the optimiser's
     fitted = {k: fitted[k] for k in keys if k in fitted}
-    warnings.extend(_misfit(prob, base, config))
+    misfit = _misfit(prob, base, config)
+    warnings.extend(misfit)
     fitted_config = _with_values(config, final, lat)
     camera = prob.camera(x, lat)
     camera0 = prob.camera(x0, lat0)
     z = prob.z
+    full_camera, full_camera0, validation = _predict_all(
+        prob, full_log, u, (x, lat), (x0, lat0), camera, camera0)
     d_final, d_init = camera - z, camera0 - z
     for d in (d_final, d_init):
         d[:, 2] = wrap(VECTOR, d[:, 2])
@@ -569,20 +721,150 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     start = (float(xy[0]), float(xy[1]), float(z[0, 2] + x[-1]))
     closed = None
     if not log.open_loop and log.target is None:
-        closed = (_closed_loop_rms(base, z, lat0, base.step.start),
-                  _closed_loop_rms(_with_values(base, final, lat), z, lat, start))
+        zf = np.asarray(full_log.pose, dtype=float)
+        closed = (_closed_loop_rms(base, zf, lat0, base.step.start),
+                  _closed_loop_rms(_with_values(base, final, lat), zf, lat, start))
+    trust = _verdict(reasons, misfit, prob, x, bounds, config, fitted, identifiable,
+                     validation, honest, warnings)
     if progress is not None:
         progress(1.0, "done")
     return IdentifyResult(
         fitted=fitted, initial=initial, identifiable=identifiable, warnings=tuple(warnings),
         rms=rms, nrmse=_nrmse(rms, z), rms_initial=rms0, nrmse_initial=_nrmse(rms0, z),
         closed_loop_rms=closed,
-        samples=log.samples, noise=(float(prob.sigma[0]), float(prob.sigma[1])), start=start,
-        combinations=combos, config=fitted_config, predicted=_ro(camera),
-        predicted_initial=_ro(camera0), voltages=_ro(u), open_loop=log.open_loop,
+        samples=full_log.samples, noise=(float(prob.sigma[0]), float(prob.sigma[1])),
+        start=start, combinations=combos, config=fitted_config, predicted=_ro(full_camera),
+        predicted_initial=_ro(full_camera0), voltages=_ro(u), open_loop=log.open_loop,
         model=("paper" if base.plant.model == "paper" else
                "exact+traction" if base.plant.traction else "exact"),
-        simulations=prob.simulations)
+        simulations=prob.simulations, trust=trust, reasons=tuple(reasons),
+        validation=validation, holdout=holdout if n_fit < full_log.samples else 0.0,
+        fit_samples=n_fit,
+        latency_profile=tuple((int(la), float(c)) for la, c in sorted(costs.items()))
+        if fit_latency else (),
+        latency_edge=latency_edge, controller=controller_of(config, controller_source))
+
+
+def _predict_all(prob: _Problem, full_log: RobotLog, u: np.ndarray, fitted: tuple,
+                 nominal: tuple, camera: np.ndarray, camera0: np.ndarray):
+    """The fitted and nominal camera over the whole log, and the validation over the
+    rows the fit did not see (None if it saw them all)."""
+    n_fit = prob.n
+    if n_fit >= full_log.samples:
+        return camera, camera0, None
+    vprob = _Problem(prob.config, full_log, u, prob.to_params, None)
+    full, full0 = vprob.camera(*fitted), vprob.camera(*nominal)
+    prob.simulations += vprob.simulations
+    return full, full0, _validation(full[n_fit:], full0[n_fit:], vprob.z[n_fit:])
+
+
+def _fit_part(log: RobotLog, holdout: float, reasons: list[str]) -> RobotLog:
+    """The first ``1 - holdout`` of ``log`` (the whole log if the rest is too short)."""
+    if holdout <= 0:
+        return log
+    n_fit = int(round(log.samples * (1.0 - holdout)))
+    if n_fit < MIN_SAMPLES or log.samples - n_fit < MIN_HOLDOUT:
+        reasons.append(f"no validation: the log ({log.samples} rows) is too short to hold "
+                       f"{holdout:g} of it out")
+        return log
+    return make_log(log.t[:n_fit], log.pose[:n_fit],
+                    None if log.voltages is None else log.voltages[:n_fit],
+                    None if log.target is None else log.target[:n_fit], source=log.source)
+
+
+def _latency_result(costs: dict[int, float], lat: int, latencies: list[int], honest: Honest,
+                    reasons: list[str]) -> tuple[Estimate, bool]:
+    """The latency's estimate and whether it ended at the end of the search range. The
+    likelihood of a latency counts the residuals as white: its cost differences are
+    scaled down by the honest variance's inflation when they are not."""
+    scaled = {la: c / max(1.0, honest.inflation) ** 2 for la, c in costs.items()}
+    est = _latency_estimate(scaled, lat)
+    edge = len(latencies) > 1 and lat == latencies[-1]
+    if est.value is None:
+        reasons.append(f"latency: every latency of {latencies[0]}-{latencies[-1]} frames "
+                       "fits as well (cost within the 95 % point of chi2), so the log does "
+                       "not tell it")
+    if edge:
+        reasons.append(f"latency: the best latency is {lat} frames, the end of the search "
+                       "range: the true one may lie beyond")
+    return est, edge
+
+
+def _validation(camera: np.ndarray, camera0: np.ndarray, z: np.ndarray) -> dict[str, float]:
+    """Errors of the fitted and the nominal replay over the held-out rows: position rms
+    (the distance, [mm]) and heading rms [mrad]."""
+    def pos(c: np.ndarray) -> float:
+        return float(1000 * np.sqrt(np.mean(np.sum((c[:, :2] - z[:, :2]) ** 2, axis=1))))
+
+    dth = wrap(VECTOR, camera[:, 2] - z[:, 2])
+    return {"rms_mm": pos(camera), "heading_rms_mrad": float(1000 * np.sqrt(np.mean(dth**2))),
+            "nominal_rms_mm": pos(camera0)}
+
+
+def _residual_reasons(reasons: list[str], misfit: list[str], prob: _Problem, config: Config,
+                      honest: Honest) -> tuple[bool, bool]:
+    """(fails, poor) from the residuals: their size against the stated camera noise
+    and their whiteness; appends the reasons."""
+    fails = poor = False
+    if misfit:
+        fails = True
+        reasons.append(f"residuals: {1000 * prob.sigma[0]:.3g} mm rms, far above a camera's "
+                       "noise: the model misses something the log holds")
+    stated = config.plant.camera_noise_pos
+    if stated > 0 and prob.sigma[0] > POOR_NOISE_FACTOR * stated:
+        poor = True
+        if not misfit:
+            reasons.append(f"residuals: {1000 * prob.sigma[0]:.3g} mm rms against the stated "
+                           f"camera noise of {1000 * stated:.3g} mm")
+    if honest.inflation > POOR_INFLATION:
+        poor = True
+        reasons.append(f"residuals are not white (correlated over ~{honest.bandwidth:.0f} "
+                       f"frames): the intervals are {honest.inflation:.1f}x the white-noise "
+                       "ones")
+    return fails, poor
+
+
+def _verdict(reasons: list[str], misfit: list[str], prob: _Problem, x: np.ndarray, bounds,
+             config: Config, fitted: dict[str, Estimate], identifiable: bool,
+             validation: dict[str, float] | None, honest: Honest,
+             warnings: list[str]) -> str:
+    """``good``, ``poor`` or ``fails``; appends the reasons. Fails: residuals far above a
+    camera's noise, a prediction of the held-out window worse than the nominal
+    constants', a value or start correction on a search bound, nothing determined.
+    Poor: residuals above the stated noise or not white, a value not determined, the
+    latency at its edge or not told, no validation, a tipping replay."""
+    fails, poor = _residual_reasons(reasons, misfit, prob, config, honest)
+    poor = poor or bool(reasons)
+    if validation is not None:
+        f, m = VALIDATION_SLACK
+        if validation["rms_mm"] > f * validation["nominal_rms_mm"] + 1000 * m:
+            fails = True
+            reasons.append(f"validation: the held-out window is predicted worse with the "
+                           f"fitted constants ({validation['rms_mm']:.3g} mm rms) than with "
+                           f"the nominal ones ({validation['nominal_rms_mm']:.3g} mm)")
+    elif not any(r.startswith("no validation") for r in reasons):
+        poor = True
+        reasons.append("no validation: nothing was held out (--holdout 0)")
+    delta = x[-3:]
+    if np.any(np.abs(delta) >= np.abs(bounds[1][-3:]) - 1e-6):
+        fails = True
+        reasons.append("start pose: the correction of the first row ended on its bound "
+                       f"({START_BOUND[0] * 1000:g} mm / {START_BOUND[1]:g} rad)")
+    edge = [w for w in warnings if "edge of its search" in w]
+    if edge:
+        fails = True
+        reasons.append("a value ended at the edge of its search")
+    values = [k for k, e in fitted.items() if k != LATENCY]
+    if values and all(fitted[k].value is None for k in values):
+        fails = True
+        reasons.append("no value was determined")
+    elif not identifiable:
+        poor = True
+        reasons.append("not every value is determined (see the warnings)")
+    if any("tips in the fitted replay" in w for w in warnings):
+        poor = True
+        reasons.append("the robot tips in the fitted replay")
+    return "fails" if fails else "poor" if poor else "good"
 
 
 def _check_edges(phi: np.ndarray, bounds, names: list[str], fitted: dict[str, Estimate],
@@ -796,6 +1078,11 @@ def _latency_estimate(costs: dict[int, float], lat: int) -> Estimate:
         mass += w[i]
         if mass >= CONFIDENCE:
             break
+    told = s - s.min() < CHI2_95_1
+    if len(ls) > 1 and told.all():
+        return Estimate(None, None, None)  # every candidate fits as well
+    if std < 1e-3:
+        std = 0.0  # one latency holds all the likelihood: no spread to print
     return Estimate(lat, std, (float(min(chosen)), float(max(chosen))))
 
 

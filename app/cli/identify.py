@@ -48,40 +48,80 @@ def fit_note(log_source: str, result, keys: tuple[str, ...]) -> str:
     rms = ", ".join(f"{a} {result.rms[a] * s:.3g} {u}" for a, (s, u) in _SCALE.items())
     note = (f"Identified by omnituner identify from {log_source} ({result.samples} samples, "
             f"{'open' if result.open_loop else 'closed'} loop, {result.model} model): "
-            f"{'; '.join(parts)}. Fit rms {rms}.")
+            f"trust {result.trust}"
+            + (f" ({'; '.join(result.reasons)})" if result.reasons else "")
+            + f". {'; '.join(parts)}. Fit rms {rms}. {validation_text(result)}.")
     if not result.identifiable:
         note += " NOT identifiable: " + " ".join(result.warnings)
     return note[:10_000]
 
 
+def validation_text(result) -> str:
+    """The hold-out figures in one phrase."""
+    v = result.validation
+    if v is None:
+        return "No hold-out validation"
+    return (f"Hold-out ({100 * result.holdout:.0f} % of the log): {v['rms_mm']:.3g} mm rms, "
+            f"{v['heading_rms_mrad']:.3g} mrad (nominal constants {v['nominal_rms_mm']:.3g} mm)")
+
+
+def _save(args, config, result, keys):
+    """(the saved path or None, the refusal line or None)."""
+    if not args.save_preset:
+        return None, None
+    if result.trust == "fails" and not args.force:
+        why = result.reasons[0] if result.reasons else "see the output"
+        return None, (f"error: nothing saved: the fit's trust is 'fails' ({why}); "
+                      "--force saves it anyway")
+    from dataclasses import replace
+
+    from sim.identify import apply_fitted
+
+    preset_config = apply_fitted(config, result)
+    preset_config = replace(preset_config, plant=replace(preset_config.plant,
+                                                         model=config.plant.model))
+    return common.library(args).save(args.save_preset, preset_config,
+                                     fit_note(str(args.log), result, keys)), None
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
-    from sim.identify import UNITS, identify, parse_fit
+    from sim.errors import ConfigError
+    from sim.identify import check_holdout, identify, parse_fit
     from sim.robotlog import read_log
 
     config = common.config_from(args)
     keys = parse_fit(args.fit)
+    try:
+        holdout = check_holdout(float(args.holdout))
+    except ValueError:
+        raise ConfigError(f"--holdout must be a number (got {args.holdout!r})") from None
     log = read_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
-    result = identify(log, config, keys)
-    saved = None
-    if args.save_preset:
-        from dataclasses import replace
-
-        from sim.identify import apply_fitted
-
-        preset_config = apply_fitted(config, result)
-        preset_config = replace(preset_config, plant=replace(preset_config.plant,
-                                                             model=config.plant.model))
-        saved = common.library(args).save(args.save_preset, preset_config,
-                                          fit_note(str(args.log), result, keys))
+    result = identify(log, config, keys, holdout=holdout)
+    saved, refused = _save(args, config, result, keys)
     if args.json:
         out = result.to_dict()
         out["log"] = {"source": log.source, "messages": log.messages, "note": log.note}
         if saved is not None:
             out["preset"] = str(saved)
         print(common.dump(out))
-        return 0
+    else:
+        _print_text(log, config, result)
+    if saved is not None and not args.json:
+        print(f"saved preset {args.save_preset!r} to {saved}", file=sys.stderr)
+    if refused:
+        print(refused, file=sys.stderr)
+        return 2
+    return 0
+
+
+def _print_text(log, config, result) -> None:
+    from sim.identify import UNITS
+
     kind = ("open loop (logged voltages)" if result.open_loop
             else "closed loop (voltages recomputed from the controller's gains)")
+    print(f"trust: {result.trust}" + (f" ({'; '.join(result.reasons)})" if result.reasons
+                                       else ""))
+    print(f"plant: {result.model}")
     print(f"{log.source}: {result.samples} samples at {config.controller.rate_hz:g} Hz, {kind}; "
           f"{result.model} model")
     if log.note:
@@ -110,11 +150,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(f"rms, closed-loop simulation:  {closed}")
     print(f"camera noise (from the residuals): {result.noise[0] * 1000:.3g} mm, "
           f"{result.noise[1]:.3g} rad")
+    print(validation_text(result))
+    if result.latency_profile:
+        prof = "  ".join(f"{f}: {c:.4g}" for f, c in result.latency_profile)
+        edge = " (best at the end of the range)" if result.latency_edge else ""
+        print(f"latency profile (frames: cost){edge}: {prof}")
     for w in result.warnings:
         print(f"warning: {w}")
-    if saved is not None:
-        print(f"saved preset {args.save_preset!r} to {saved}", file=sys.stderr)
-    return 0
 
 
 def register(sub) -> None:
@@ -133,6 +175,12 @@ def register(sub) -> None:
                    "robot.inertia, plant.friction_mu (with --set plant.traction=on; the "
                    "log's start must slip), plant.camera_latency (default: %(default)s)")
     p.add_argument("--save-preset", default=None, metavar="NAME",
-                   help="save a preset with the fitted values and a note on the fit")
+                   help="save a preset with the fitted values and a note on the fit "
+                   "(refused when the fit's trust is 'fails', unless --force)")
+    p.add_argument("--force", action="store_true",
+                   help="save the preset even when the fit's trust is 'fails'")
+    p.add_argument("--holdout", type=float, default=0.25, metavar="F",
+                   help="share of the log (its end) the fit does not see and predicts "
+                   "(0 to 0.75; default %(default)s)")
     common.add_json_arg(p)
     p.set_defaults(func=cmd_identify)
