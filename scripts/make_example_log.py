@@ -22,7 +22,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from sim import load_preset, simulate  # noqa: E402
-from sim.robotlog import make_log, to_csv  # noqa: E402
+from sim.identify import controller_of  # noqa: E402
+from sim.robotlog import make_log, preset_header_line, to_csv  # noqa: E402
 
 #: The plant the log was made with: what a fit should find (pymunk, seed 7).
 HIDDEN = ("plant.model=pymunk", "motor.alpha=1.2", "motor.beta=11.5",
@@ -46,6 +47,8 @@ def write(out: str, hidden: tuple[str, ...]) -> None:
         comments.append(f"  {result.slip_summary}")
     comments.append("columns: t [s], x [m], y [m], theta [rad]: the camera's poses the "
                     "controller saw")
+    # the controller the log was recorded with, for a closed-loop fit or replay
+    comments.append(preset_header_line(controller_of(config))[2:])
     Path(out).write_text(to_csv(log, comments, decimals=6), encoding="utf-8")
     print(f"wrote {out} ({log.samples} rows)")
 

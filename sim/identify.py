@@ -628,6 +628,45 @@ def controller_of(config: Config, source: str = "preset") -> dict[str, Any]:
             "source": source}
 
 
+def with_gains(config: Config, controller: dict[str, Any], source: str = "log") -> Config:
+    """``config`` with the controller of a log's ``# omnituner preset:`` header (or of
+    another preset, as :func:`controller_of` writes it): gains, limits, mapping,
+    derivative and rate where given."""
+    c = config.controller
+    try:
+        loops = {}
+        for loop in ("position", "heading"):
+            g = getattr(c, loop)
+            given = controller.get(loop, {})
+            if not isinstance(given, dict):
+                raise ConfigError(f"controller.{loop} must be an object")
+            loops[loop] = replace(g, **{k: float(given[k]) for k in ("kp", "kd", "limit")
+                                        if k in given})
+        rest: dict[str, Any] = {k: controller[k] for k in ("mapping", "derivative")
+                                if k in controller}
+        if "rate_hz" in controller:
+            rest["rate_hz"] = float(controller["rate_hz"])
+        return replace(config, controller=replace(c, **loops, **rest))
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise LogError(f"{source}: the controller it names is not valid: {exc}") from None
+
+
+def gains_differ(a: Config, b: Config) -> list[str]:
+    """The controller settings that differ between ``a`` and ``b``, as ``key a -> b``."""
+    out = []
+    for loop in ("position", "heading"):
+        ga, gb = getattr(a.controller, loop), getattr(b.controller, loop)
+        for k in ("kp", "kd", "limit"):
+            va, vb = getattr(ga, k), getattr(gb, k)
+            if not math.isclose(va, vb, rel_tol=1e-9, abs_tol=1e-12):
+                out.append(f"controller.{loop}.{k} {va:g} -> {vb:g}")
+    for k in ("mapping", "derivative", "rate_hz"):
+        va, vb = getattr(a.controller, k), getattr(b.controller, k)
+        if va != vb:
+            out.append(f"controller.{k} {va} -> {vb}")
+    return out
+
+
 def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_FIT,
              progress: Callable[[float, str], None] | None = None,
              holdout: float = HOLDOUT, controller_source: str = "preset") -> IdentifyResult:

@@ -480,3 +480,51 @@ def read_log(path: str | Path, rate_hz: float, topic: str | None = None,
     log = read_csv(p)
     log.check_rate(rate_hz)
     return log
+
+
+# --- the controller a log was recorded with ---------------------------------------------
+
+#: The CSV comment line that carries the controller a log was recorded with, as
+#: ``# omnituner preset: {"controller": {...}}`` (JSON), written by omnituner itself.
+PRESET_HEADER = "# omnituner preset:"
+
+
+def preset_header_line(controller: dict[str, Any]) -> str:
+    """The header line for a log recorded with ``controller`` (as
+    :func:`sim.identify.controller_of` gives it), without its newline."""
+    import json
+
+    body = {k: v for k, v in controller.items() if k != "source"}
+    return f"{PRESET_HEADER} {json.dumps({'controller': body}, sort_keys=True)}"
+
+
+def preset_header(text: str, source: str = "log.csv") -> dict[str, Any] | None:
+    """The ``# omnituner preset: {...}`` object of a CSV log's comment lines (the first
+    one), or None if it has none; a line that is not a JSON object raises LogError."""
+    import json
+
+    for line in text.splitlines():
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if not stripped.startswith("#"):
+            break  # the comments come first
+        if stripped.startswith(PRESET_HEADER):
+            try:
+                doc = json.loads(stripped[len(PRESET_HEADER):])
+            except json.JSONDecodeError as exc:
+                raise LogError(f"{source}: the '{PRESET_HEADER}' line is not JSON "
+                               f"({exc.msg})") from None
+            if not isinstance(doc, dict) or not isinstance(doc.get("controller"), dict):
+                raise LogError(f"{source}: the '{PRESET_HEADER}' line must be an object "
+                               "with a \"controller\" object")
+            return doc
+    return None
+
+
+def read_preset_header(path: str | Path) -> dict[str, Any] | None:
+    """:func:`preset_header` of a CSV log file (None for a bag)."""
+    path = Path(path)
+    if is_bag(path):
+        return None
+    return preset_header(_read_text(path), path.name)

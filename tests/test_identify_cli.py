@@ -89,7 +89,8 @@ def test_plain_output_is_a_short_table(capsys, example_json):
     assert float(m.group(1)) == pytest.approx(a["value"], abs=0.1 * a["std"])
     assert float(m.group(2)) == pytest.approx(a["std"], rel=0.05)
     assert "rms, voltages replayed:       x " in out and " mm" in out
-    assert "rms, closed-loop simulation:  x " in out and len(out.splitlines()) < 12
+    assert "rms, closed-loop simulation:  x " in out and len(out.splitlines()) < 15
+    assert out.startswith("trust: ") and "Hold-out (25 % of the log)" in out
 
 
 def test_not_identifiable_in_the_cli(capsys):

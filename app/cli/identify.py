@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 
 from . import common
 
@@ -73,8 +74,6 @@ def _save(args, config, result, keys):
         why = result.reasons[0] if result.reasons else "see the output"
         return None, (f"error: nothing saved: the fit's trust is 'fails' ({why}); "
                       "--force saves it anyway")
-    from dataclasses import replace
-
     from sim.identify import apply_fitted
 
     preset_config = apply_fitted(config, result)
@@ -82,6 +81,26 @@ def _save(args, config, result, keys):
                                                          model=config.plant.model))
     return common.library(args).save(args.save_preset, preset_config,
                                      fit_note(str(args.log), result, keys)), None
+
+
+def recorded_gains(args: argparse.Namespace, config):
+    """(config with the gains the log was recorded with, where they came from, what
+    differs from the preset): ``--gains-from PRESET``, else the log's
+    ``# omnituner preset:`` header, else the preset's own."""
+    from sim.identify import gains_differ, with_gains
+    from sim.robotlog import read_preset_header
+
+    if getattr(args, "gains_from", None):
+        other = common.library(args).load(args.gains_from)
+        source = f"--gains-from {args.gains_from}"
+        gained = replace(config, controller=other.controller)
+    else:
+        header = read_preset_header(args.log)
+        if header is None:
+            return config, "preset", []
+        source = "log header"
+        gained = with_gains(config, header["controller"], str(args.log))
+    return gained, source, gains_differ(config, gained)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -95,8 +114,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
         holdout = check_holdout(float(args.holdout))
     except ValueError:
         raise ConfigError(f"--holdout must be a number (got {args.holdout!r})") from None
+    config, source, differ = recorded_gains(args, config)
     log = read_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
-    result = identify(log, config, keys, holdout=holdout)
+    result = identify(log, config, keys, holdout=holdout, controller_source=source)
     saved, refused = _save(args, config, result, keys)
     if args.json:
         out = result.to_dict()
@@ -105,6 +125,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
             out["preset"] = str(saved)
         print(common.dump(out))
     else:
+        if differ:
+            print(f"controller: the {source}'s gains, not the preset's ({', '.join(differ)})")
         _print_text(log, config, result)
     if saved is not None and not args.json:
         print(f"saved preset {args.save_preset!r} to {saved}", file=sys.stderr)
@@ -121,7 +143,6 @@ def _print_text(log, config, result) -> None:
             else "closed loop (voltages recomputed from the controller's gains)")
     print(f"trust: {result.trust}" + (f" ({'; '.join(result.reasons)})" if result.reasons
                                        else ""))
-    print(f"plant: {result.model}")
     print(f"{log.source}: {result.samples} samples at {config.controller.rate_hz:g} Hz, {kind}; "
           f"{result.model} model")
     if log.note:
@@ -177,9 +198,13 @@ def register(sub) -> None:
     p.add_argument("--save-preset", default=None, metavar="NAME",
                    help="save a preset with the fitted values and a note on the fit "
                    "(refused when the fit's trust is 'fails', unless --force)")
+    p.add_argument("--gains-from", default=None, metavar="PRESET",
+                   help="the preset whose controller (gains, limits, mapping) the log was "
+                   "recorded with (default: the log's '# omnituner preset:' line, else "
+                   "--preset)")
     p.add_argument("--force", action="store_true",
                    help="save the preset even when the fit's trust is 'fails'")
-    p.add_argument("--holdout", type=float, default=0.25, metavar="F",
+    p.add_argument("--holdout", default="0.25", metavar="F",
                    help="share of the log (its end) the fit does not see and predicts "
                    "(0 to 0.75; default %(default)s)")
     common.add_json_arg(p)

@@ -26,8 +26,15 @@ import viser
 
 from sim.config import Config
 from sim.errors import OmnitunerError
-from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult
-from sim.robotlog import POSE_TYPES, VOLTAGE_TYPE, RobotLog, bag_topics, read_log
+from sim.identify import DEFAULT_FIT, FIT_KEYS, UNITS, IdentifyResult, gains_differ, with_gains
+from sim.robotlog import (
+    POSE_TYPES,
+    VOLTAGE_TYPE,
+    RobotLog,
+    bag_topics,
+    read_log,
+    read_preset_header,
+)
 
 from ..jobs import JobCancelled, fit_job
 from ..offload import Offloader, interrupter, run_in
@@ -67,6 +74,8 @@ class RobotDataPanel:
         self._dir = Path(tempfile.mkdtemp(prefix="omnituner-log-"))
         self._path: Path | None = None
         self._source = ""
+        #: the controller of the log's "# omnituner preset:" line (None: the page's)
+        self._header: dict | None = None
         self.log: RobotLog | None = None
         self.result: IdentifyResult | None = None
         self._reading = False
@@ -174,6 +183,7 @@ class RobotDataPanel:
         try:
             rate = self._config().controller.rate_hz
             log = read_log(path, rate, topic, None if volts in (None, NO_VOLTAGES) else volts)
+            self._header = read_preset_header(path)
         except OmnitunerError as exc:
             self._fail_load(str(exc).replace(str(path), self._source))
             return
@@ -194,7 +204,7 @@ class RobotDataPanel:
         self._show_log(log)
 
     def _fail_load(self, message: str) -> None:
-        self.log, self.result = None, None
+        self.log, self.result, self._header = None, None, None
         with self._page():
             self.fit.disabled = True
             self.accept_button.disabled = True
@@ -203,7 +213,7 @@ class RobotDataPanel:
 
     def _remove(self) -> None:
         self._cancel_fit()
-        self.log, self.result, self._path = None, None, None
+        self.log, self.result, self._path, self._header = None, None, None, None
         with self._page():
             self.topic.visible = self.voltage_topic.visible = False
             self.progress.visible = False
@@ -225,12 +235,15 @@ class RobotDataPanel:
                 self.report.content = _error_html("tick at least one value to fit")
             return
         try:
-            config = self._config()
+            config, source, differ = self.recorded_config(self._config())
         except OmnitunerError as exc:
             with self._page():
                 self.report.content = _error_html(str(exc))
             return
         self.result = None
+        self._gains_note = ("" if not differ else
+                            "The log was recorded with other gains than the page's: the fit "
+                            f"replays the log's ({', '.join(differ)}).")
         with self._page():
             self.accept_button.disabled = True
             self.progress.value = 2.0
@@ -240,7 +253,7 @@ class RobotDataPanel:
         with self._lock:
             self._fit_seq += 1
             seq = self._fit_seq
-        self.worker.submit((seq, log, config, keys))
+        self.worker.submit((seq, log, config, keys, source))
 
     def _cancel_fit(self) -> None:
         with self._lock:
@@ -253,10 +266,20 @@ class RobotDataPanel:
             return seq != self._fit_seq
 
     def _fit(self, request) -> IdentifyResult:
-        seq, log, config, keys = request
+        seq, log, config, keys, source = request
         if self._stale(seq):
             raise JobCancelled("replaced by a newer request")
-        return run_in(self._offload, fit_job, log, config, keys, progress=self._progress)
+        return run_in(self._offload, fit_job, log, config, keys, source,
+                      progress=self._progress)
+
+    def recorded_config(self, config: Config) -> tuple[Config, str, list[str]]:
+        """(``config`` with the gains the log was recorded with, where they came from,
+        what differs from the page's): the log's header if it has one, else the page's
+        own gains."""
+        if self._header is None:
+            return config, "page", []
+        gained = with_gains(config, self._header["controller"], self._source)
+        return gained, "log header", gains_differ(config, gained)
 
     def _progress(self, fraction: float, text: str) -> None:
         with self._page():
@@ -268,7 +291,8 @@ class RobotDataPanel:
                 return
             self.result = result
             self.progress.visible = False
-            self.report.content = result_html(result)
+            note = getattr(self, "_gains_note", "")
+            self.report.content = result_html(result, note)
             self.accept_button.disabled = not result.fitted_values()
 
     def _failed(self, request, exc: BaseException) -> None:
@@ -304,8 +328,27 @@ def _fmt(v: float, std: float) -> tuple[str, str]:
     return f"{v:.{d}f}", f"{std:.{d}f}"
 
 
-def result_html(result: IdentifyResult) -> str:
-    """The fit as a small table: value ± std [95 %], before → after rms, warnings."""
+_TRUST_COLOUR = {"good": "#1b7f3b", "poor": "#b26a00", "fails": "#a4161a"}
+
+
+def result_html(result: IdentifyResult, gains_note: str = "") -> str:
+    """The fit as a small table, led by its trust verdict: value ± std [95 %], before →
+    after rms, the hold-out window's prediction, warnings."""
+    reasons = "; ".join(result.reasons)
+    verdict = (f"<div id='ot-fit-trust' data-trust='{result.trust}' style='color:"
+               f"{_TRUST_COLOUR[result.trust]}'><b>Trust: {result.trust}</b>"
+               f"{' — ' + html.escape(reasons) if reasons else ''}</div>")
+    v = result.validation
+    if v is None:
+        held = "<div>No hold-out window: the fit saw the whole log.</div>"
+    else:
+        t0 = result.fit_samples / result.config.controller.rate_hz
+        held = (f"<div id='ot-fit-holdout'>Hold-out window from {t0:.2f} s (the last "
+                f"{100 * result.holdout:.0f} %, not fitted): <b>{v['rms_mm']:.3g} mm</b> "
+                f"rms, {v['heading_rms_mrad']:.3g} mrad; nominal constants "
+                f"{v['nominal_rms_mm']:.3g} mm</div>")
+    gains = (f"<div id='ot-fit-gains' style='color:#b26a00'>{html.escape(gains_note)}</div>"
+             if gains_note else "")
     rows = []
     for key, e in result.fitted.items():
         unit = UNITS.get(key, "")
@@ -339,9 +382,9 @@ def result_html(result: IdentifyResult) -> str:
              "<div style='color:#a4161a'><b>Not identifiable</b>: nothing marked "
              "“not determined” is accepted.</div>")
     warns = "".join(f"<li>{html.escape(w)}</li>" for w in result.warnings)
-    return (f'<div id="ot-fit-result" style="font-size:0.85em">'
+    return (f'<div id="ot-fit-result" style="font-size:0.85em">{verdict}{gains}'
             f"<table style='border-collapse:collapse'>{''.join(rows)}</table>"
-            f"<div>{rms}</div>"
+            f"<div>{rms}</div>{held}"
             f"<div style='color:#666'>camera noise from the residuals: "
             f"{result.noise[0] * 1000:.2g} mm, {result.noise[1]:.2g} rad; {result.samples} "
             f"samples, {result.simulations} batch simulations; ± is one std, [ ] the 95 % "

@@ -1,0 +1,163 @@
+"""identify's hold-out validation, latency profile and trust verdict (issue 19, items
+2, 5 and 6), on logs of the ``pymunk`` plant the fit does not replay."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from sim import simulate
+from sim.errors import ConfigError
+from sim.identify import identify
+from sim.library import PresetLibrary
+from sim.robotlog import make_log, to_csv
+from tests.helpers import cfg
+
+NOISE = ("plant.camera_noise_pos=0.001", "plant.camera_noise_heading=0.01")
+
+
+def _log(*more: str):
+    truth = cfg("motor.alpha=1.2", "motor.beta=11.5", "plant.camera_latency=1", *NOISE,
+                "plant.seed=5", "step.duration=2", *more)
+    r = simulate(truth)
+    return make_log(r.t, r.measured, source="robot.csv")
+
+
+@pytest.fixture(scope="module")
+def good_log():
+    return _log("plant.model=pymunk")
+
+
+@pytest.fixture(scope="module")
+def good_fit(good_log):
+    return identify(good_log, cfg(*NOISE))
+
+
+@pytest.fixture(scope="module")
+def wrong_layout_log():
+    """The robot's second wheel is 20° off the preset's (130° instead of 110°)."""
+    return _log("plant.model=exact", "robot.wheel_angles_deg=0,130,-110")
+
+
+def test_the_fit_sees_three_quarters_and_predicts_the_rest(good_log, good_fit):
+    res = good_fit
+    assert res.fit_samples == round(0.75 * good_log.samples) and res.holdout == 0.25
+    v = res.validation
+    assert v is not None and set(v) == {"rms_mm", "heading_rms_mrad", "nominal_rms_mm"}
+    # the catalogue constants miss the robot by centimetres, the fitted ones by ~ noise
+    assert v["rms_mm"] < 5.0 < v["nominal_rms_mm"]
+    assert res.fitted["motor.alpha"].value == pytest.approx(1.2, rel=0.03)
+    assert res.fitted["plant.camera_latency"].value == 1
+    assert res.trust == "good" and res.reasons == ()
+    doc = res.to_dict()
+    assert doc["trust"] == "good" and doc["plant"] == "exact"
+    assert doc["controller"]["position"]["kp"] == cfg().controller.position.kp
+    prof = doc["latency_profile"]
+    assert [p["frames"] for p in prof] == list(range(11))
+    best = min(prof, key=lambda p: p["cost"])
+    assert best["frames"] == 1 and doc["latency_at_edge"] is False
+    # the predicted signal covers the whole log, the held-out window included
+    assert res.predicted.shape == (good_log.samples, 3)
+
+
+def test_without_hold_out_the_verdict_is_at_best_poor(good_log):
+    res = identify(good_log, cfg(*NOISE), holdout=0.0)
+    assert res.validation is None and res.trust == "poor"
+    assert any(r.startswith("no validation") for r in res.reasons)
+    with pytest.raises(ConfigError, match="--holdout must be"):
+        identify(good_log, cfg(), holdout=0.9)
+
+
+def test_a_log_the_model_cannot_explain_fails(wrong_layout_log):
+    res = identify(wrong_layout_log, cfg(*NOISE))
+    assert res.trust == "fails"
+    assert any("far above a camera's noise" in r for r in res.reasons)
+
+
+def test_a_latency_the_log_cannot_tell_is_null():
+    """A robot at rest: every latency fits the same, so none is claimed."""
+    r = simulate(cfg("plant.model=exact", "step.duration=1", *NOISE), [0.0, 0.0, 0.0])
+    res = identify(make_log(r.t, r.measured, r.u), cfg())
+    lat = res.fitted["plant.camera_latency"]
+    assert lat.value is None and lat.ci95 is None
+    assert any(r.startswith("latency: every latency") for r in res.reasons)
+    assert res.trust in ("poor", "fails")
+
+
+def test_save_preset_refuses_a_failing_fit_unless_forced(tmp_path, capsys, wrong_layout_log):
+    path = tmp_path / "robot.csv"
+    path.write_text(to_csv(wrong_layout_log))
+    noise = ["--set", NOISE[0], "--set", NOISE[1]]
+    code = main(["identify", str(path), "--presets", str(tmp_path / "lib"), *noise,
+                 "--save-preset", "ours"])
+    out = capsys.readouterr()
+    assert code == 2
+    assert out.out.startswith("trust: fails")  # the fit's output is still printed
+    assert len(out.err.strip().splitlines()) == 1 and "nothing saved" in out.err
+    assert "ours" not in PresetLibrary(tmp_path / "lib").names()
+    code = main(["identify", str(path), "--presets", str(tmp_path / "lib"), *noise,
+                 "--save-preset", "ours", "--force", "--json"])
+    out = capsys.readouterr()
+    assert code == 0 and json.loads(out.out)["trust"] == "fails"
+    note = PresetLibrary(tmp_path / "lib").read("ours")["note"]
+    assert "trust fails" in note and "Hold-out (25 % of the log)" in note
+    assert np.isfinite(json.loads(out.out)["validation"]["rms_mm"])
+
+
+def test_bad_holdout_is_one_line(capsys, tmp_path, good_log):
+    path = tmp_path / "robot.csv"
+    path.write_text(to_csv(good_log))
+    assert main(["identify", str(path), "--holdout", "half"]) == 2
+    err = capsys.readouterr().err
+    assert "--holdout must be a number" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_log_header_carries_the_gains_it_was_recorded_with(tmp_path, good_fit):
+    """Issue 24 item 6: the page's gains are not the log's. The shipped example log names
+    the preset's gains (60 / 4); the page has an auto-tune's (71 / 6.05)."""
+    from pathlib import Path
+
+    from app.panels.robot_data import RobotDataPanel, result_html
+    from sim.identify import gains_differ, with_gains
+    from sim.robotlog import preset_header, read_preset_header
+
+    example = Path(__file__).resolve().parent.parent / "static" / "example-log.csv"
+    header = read_preset_header(example)
+    assert header is not None and header["controller"]["position"]["kp"] == 60.0
+    page = cfg("controller.position.kp=71", "controller.position.kd=6.05")
+    logged = with_gains(page, header["controller"], "example-log.csv")
+    assert logged.controller == cfg().controller
+    assert gains_differ(page, logged) == ["controller.position.kp 71 -> 60",
+                                          "controller.position.kd 6.05 -> 4"]
+    # the panel's fit replays the log's gains and says the page's differ
+    panel = RobotDataPanel.__new__(RobotDataPanel)
+    panel._header, panel._source = header, "example-log.csv"
+    config, source, differ = panel.recorded_config(page)
+    assert config.controller == cfg().controller and source == "log header" and differ
+    text = result_html(good_fit, "The log was recorded with other gains")
+    assert "Trust: good" in text and "ot-fit-holdout" in text and "other gains" in text
+    with pytest.raises(Exception, match="not JSON"):
+        preset_header("# omnituner preset: {oops\nt,x,y,theta\n")
+
+
+def test_the_cli_fit_uses_the_logs_gains(tmp_path, capsys, good_log):
+    """A log recorded with Kp 71 / Kd 6.05 fitted with the preset (60 / 4) on the command
+    line: the header's gains are the ones replayed, and the output says so."""
+    from sim.identify import controller_of
+    from sim.robotlog import preset_header_line
+
+    gains = ("controller.position.kp=71", "controller.position.kd=6.05")
+    r = simulate(cfg("plant.model=pymunk", "motor.alpha=1.2", "motor.beta=11.5", *NOISE,
+                     "plant.seed=5", "step.duration=2", *gains))
+    log = make_log(r.t, r.measured)
+    path = tmp_path / "robot.csv"
+    path.write_text(to_csv(log, [preset_header_line(controller_of(cfg(*gains)))[2:]]))
+    code = main(["identify", str(path), "--set", NOISE[0], "--set", NOISE[1],
+                 "--fit", "motor.alpha,motor.beta", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["controller"]["source"] == "log header"
+    assert doc["controller"]["position"]["kp"] == 71.0
+    assert doc["fitted"]["motor.alpha"]["value"] == pytest.approx(1.2, rel=0.03)
