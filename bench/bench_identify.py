@@ -7,8 +7,11 @@ the ``robopersia-2005`` preset. Baseline in the same run: one plain closed-loop
 work: the parameter set and its 4 central perturbations). Then the slipping log
 (``static/example-log-slip.csv``, the same robot on a floor with friction 0.4) fitted
 on the traction plant for alpha, beta, the friction coefficient and the latency,
-against one closed-loop ``simulate`` of 3 s on ``exact`` with traction on. Medians over
-interleaved repeats.
+against one closed-loop ``simulate`` of 3 s on ``exact`` with traction on. And issue
+19's case: a 12 s, 3-wheel closed-loop log of the pymunk plant on a floor that slips
+(friction 0.4), 1 frame of latency and camera noise, fitted with the default command
+(alpha, beta, latency, a quarter held out), against one 3 s ``simulate`` (the CLI's
+default plant, pymunk). Medians over interleaved repeats.
 
     python bench/bench_identify.py [--repeats 7] [--json]
 """
@@ -27,7 +30,7 @@ from _timing import interleaved_medians, json_line, timing_parser  # noqa: E402
 
 from sim import load_preset, simulate  # noqa: E402
 from sim.identify import controller_voltages, identify, log_config  # noqa: E402
-from sim.robotlog import read_log  # noqa: E402
+from sim.robotlog import make_log, read_log  # noqa: E402
 from sim.simulate import replay_batch  # noqa: E402
 
 TARGET_S = 3.0  # [s] the issue's bound for this fit
@@ -47,7 +50,17 @@ def main() -> int:
                                                  "plant.traction=on"])
     params = {"motor.alpha": 1.4543 * np.exp([0, 1e-5, -1e-5, 0, 0]),
               "motor.beta": 9.094 * np.exp([0, 0, 0, 1e-5, -1e-5])}
+    long_truth = load_preset("robopersia-2005", [
+        "plant.model=pymunk", "plant.traction=on", "plant.friction_mu=0.4",
+        "motor.alpha=1.2", "motor.beta=11.5", "plant.camera_latency=1",
+        "plant.camera_noise_pos=0.0005", "plant.camera_noise_heading=0.005",
+        "step.duration=12"])
+    run12 = simulate(long_truth)
+    log12 = make_log(run12.t, run12.measured, source="slip12.csv")
+    pymunk3 = load_preset("robopersia-2005", ["plant.model=pymunk", "step.duration=3"])
     jobs = {
+        "identify_12s": lambda: identify(log12, config),
+        "simulate_3s_pymunk": lambda: simulate(pymunk3),
         "identify": lambda: identify(log, config),
         "simulate": lambda: simulate(exact),
         "replay_batch": lambda: replay_batch(base, u, params),
@@ -59,11 +72,13 @@ def main() -> int:
     slip = identify(slip_log, slip_config, slip_fit)
     ratio = med["identify"] / med["simulate"]
     ratio_slip = med["identify_slip"] / med["simulate_traction"]
+    ratio12 = med["identify_12s"] / med["simulate_3s_pymunk"]
     if args.json:
         print(json_line(med, args.repeats, ratio_to_simulate=ratio,
                         batch_simulations=res.simulations, samples=log.samples,
                         slip_ratio_to_simulate=ratio_slip,
-                        slip_batch_simulations=slip.simulations))
+                        slip_batch_simulations=slip.simulations,
+                        long_ratio_to_simulate=ratio12))
         return 0
     print(f"median of {args.repeats}, {log.samples} samples, fit alpha, beta, latency:")
     print(f"  identify                        {med['identify']:7.3f} s  "
@@ -76,6 +91,10 @@ def main() -> int:
           f"({slip.simulations} batch replays of 9 members, {ratio_slip:.0f}x one simulate)")
     print(f"  baseline: one simulate (exact, traction) "
           f"{med['simulate_traction'] * 1000:7.2f} ms")
+    print("12 s slipping pymunk log, default fit (alpha, beta, latency, hold-out 0.25):")
+    print(f"  identify                        {med['identify_12s']:7.3f} s  "
+          f"({ratio12:.1f}x one 3 s simulate)   target <= 10 s")
+    print(f"  baseline: one simulate (pymunk, 3 s) {med['simulate_3s_pymunk']:7.3f} s")
     return 0
 
 

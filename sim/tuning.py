@@ -345,6 +345,14 @@ def _limits_note(s: _Search) -> str:
             f"({', '.join(dict.fromkeys(tops))}): the answer may lie outside it")
 
 
+def _at_gain_limit(loop: str, kp: float, kd: float) -> str:
+    """Which of ``kp``, ``kd`` sits at the top of the tuner's range ("" if neither)."""
+    _, hi, kd_hi = ladder_range(loop)
+    tops = ([f"Kp {kp:g} at its top {hi:g}"] if kp >= hi * (1 - 1e-9) else []) + \
+        ([f"Kd {kd:g} at its top {kd_hi:g}"] if kd >= kd_hi * (1 - 1e-9) else [])
+    return ", ".join(tops)
+
+
 def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
                progress: Callable[[str, int, str], None] | None = None,
                sampled: Sampled | None = None) -> tuple[float, float, bool, str]:
@@ -376,6 +384,13 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
     met = s.best[0] == 0.0
     if not met:
         note = (note or f"{loop}: specs not met after {MAX_ROUNDS} rounds") + _limits_note(s)
+    corner = _at_gain_limit(loop, s.best[1], s.best[2])
+    if corner:
+        # a result on the edge of the gain range is not a tuned result: the model only
+        # got there because nothing inside the range would do (issue 19)
+        met = False
+        note = (f"{loop}: not met: the model does not reach the specs inside the gain "
+                f"limits ({corner})")
     return s.best[1], s.best[2], met, note
 
 

@@ -161,3 +161,27 @@ def test_the_cli_fit_uses_the_logs_gains(tmp_path, capsys, good_log):
     assert code == 0 and doc["controller"]["source"] == "log header"
     assert doc["controller"]["position"]["kp"] == 71.0
     assert doc["fitted"]["motor.alpha"]["value"] == pytest.approx(1.2, rel=0.03)
+
+
+def test_a_tuned_result_on_the_edge_of_the_gain_range_is_not_met():
+    """Issue 19 item 7: Kp 1000 / Kd 50 is where the search stops, not a tuned result."""
+    from sim.tuning import _at_gain_limit, ladder_range
+
+    _, kp_hi, kd_hi = ladder_range("position")
+    assert _at_gain_limit("position", kp_hi, kd_hi) == (f"Kp {kp_hi:g} at its top {kp_hi:g}, "
+                                                        f"Kd {kd_hi:g} at its top {kd_hi:g}")
+    assert _at_gain_limit("position", 60.0, 4.0) == ""
+
+
+def test_tune_warns_on_a_preset_from_a_poor_fit(tmp_path, capsys):
+    from sim.library import PresetLibrary
+
+    PresetLibrary(tmp_path).save("fitted", cfg("plant.model=exact", "step.duration=1.5"),
+                                 "Identified by omnituner identify from robot.csv (100 "
+                                 "samples, closed loop, exact model): trust poor (residuals)")
+    code = main(["tune", "--presets", str(tmp_path), "--preset", "fitted", "--loop",
+                 "heading"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert out.startswith("warning: preset 'fitted' comes from a fit of trust poor")
+    assert "plant: exact" in out.splitlines()[1]

@@ -25,8 +25,17 @@ def cmd_tune(args: argparse.Namespace) -> int:
             raise OmnitunerError("--executor and --scheduler need --robust")
         result = tune(config, specs, args.loop)
     if args.json:
-        print(common.dump(result.to_dict()))
+        doc = result.to_dict()
+        doc["plant"] = doc["model"]
+        note = _fit_trust(args)
+        if note:
+            doc["fit_trust"] = note
+        print(common.dump(doc))
         return 0
+    fit_note = _fit_trust(args)
+    if fit_note:
+        print(fit_note)
+    print(f"plant: {result.to_dict()['model']}")
     loops = "both loops" if args.loop == "both" else f"the {args.loop} loop"
     print(f"the paper's procedure on {loops}: rise <= {specs.rise_time:g} s, "
           f"overshoot <= {specs.overshoot_pct:g} %"
@@ -43,6 +52,19 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print("worst case over the box (x, y: the position step; theta: the heading step):")
         print("\n".join(common.axis_table({"worst": result.robust.worst})))
     return 0
+
+
+def _fit_trust(args: argparse.Namespace) -> str:
+    """A warning when ``--preset`` was saved from a fit whose trust was not good."""
+    try:
+        note = str(common.library(args).read(args.preset).get("note") or "")
+    except OmnitunerError:
+        return ""
+    for verdict in ("poor", "fails"):
+        if "Identified by omnituner identify" in note and f"trust {verdict}" in note:
+            return (f"warning: preset {args.preset!r} comes from a fit of trust {verdict}: "
+                    "the model may not be the robot, so gains tuned on it may not hold there")
+    return ""
 
 
 def register(sub) -> None:
