@@ -37,7 +37,9 @@ def cmd_robust(args: argparse.Namespace) -> int:
     with common.executor_from(args) as executor:
         result = robust(config, common.sampled_from(args, config, executor))
     if args.json:  # samples, envelope and worst case: no nominal row to label
-        print(common.dump(result.to_dict()))
+        doc = result.to_dict()
+        doc["plant"] = result.model
+        print(common.dump(doc))
         return 0
     label, why = nominal_label(args, config)
     n = len(result.samples)

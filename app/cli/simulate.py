@@ -46,6 +46,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         out = result.to_dict()
         out["model"] = config.plant.model
+        out["plant"] = config.plant.model + ("+traction" if config.plant.traction else "")
         if loads is not None:
             out["wheel_loads"] = [float(v) for v in loads.static]
             out["floor_accel"] = {"direction_deg": floor.direction_deg.tolist(),
