@@ -20,6 +20,7 @@ from . import (
     limit,
     perfmap,
     preset,
+    replay,
     robust,
     runout,
     serve,
@@ -30,8 +31,8 @@ from . import (
 from .common import EXIT_USAGE, Parser, one_line
 
 #: The command modules, in the order ``omnituner --help`` lists them.
-COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, identify, limit,
-            track, preset, serve)
+COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, identify, replay,
+            limit, track, preset, serve)
 
 
 def build_parser() -> argparse.ArgumentParser:

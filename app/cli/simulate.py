@@ -26,10 +26,49 @@ def _parse_voltages(text: str) -> list[float]:
     return values
 
 
+def _sequence(args: argparse.Namespace, config) -> int:
+    """``simulate --targets FILE`` / ``--voltages-file FILE``: a run driven by a sequence."""
+    import numpy as np
+
+    from sim.replay import plant_name, read_sequence, run_sequence
+
+    if args.targets and args.voltages_file:
+        raise OmnitunerError("--targets and --voltages-file exclude each other")
+    if args.open_loop or args.voltages is not None:
+        raise OmnitunerError("--targets and --voltages-file replace --open-loop --voltages")
+    samples = config.samples + 1
+    rate = config.controller.rate_hz
+    if args.targets:
+        seq = run_sequence(config, samples, targets=read_sequence(
+            args.targets, 3, "--targets", rate, samples))
+    else:
+        volts = read_sequence(args.voltages_file, config.robot.n_wheels, "--voltages-file",
+                              rate, samples)
+        if np.any(np.abs(volts) > config.motor.u_max):
+            raise OmnitunerError(f"--voltages-file: a voltage is outside ±u_max = "
+                                 f"{config.motor.u_max:g} V")
+        seq = run_sequence(config, samples, voltages=volts)
+    plant = plant_name(config)
+    if args.json:
+        print(common.dump({"t": seq.t.tolist(), "pose": seq.pose.tolist(),
+                           "measured": seq.measured.tolist(), "u": seq.u.tolist(),
+                           "plant": plant, "model": config.plant.model}))
+        return 0
+    x, y, th = seq.pose[-1]
+    kind = "set points from " + args.targets if args.targets else \
+        "voltages from " + args.voltages_file
+    print(f"{'closed' if args.targets else 'open'} loop, plant {plant}, "
+          f"{config.step.duration:g} s, {kind}: final pose x {x:.4g} m, y {y:.4g} m, "
+          f"theta {th:.4g} rad")
+    return 0
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from sim import simulate
 
     config = common.config_from(args)
+    if args.targets or args.voltages_file:
+        return _sequence(args, config)
     voltages = None
     if args.open_loop:
         if args.voltages is None:
@@ -99,5 +138,9 @@ def register(sub) -> None:
     p.add_argument("--open-loop", action="store_true",
                    help="hold --voltages for step.duration, no controller")
     p.add_argument("--voltages", help="open-loop wheel voltages U1,U2,... [V]")
+    p.add_argument("--targets", default=None, metavar="FILE",
+                   help="CSV t,x,y,theta: a set-point sequence (each held from its t on)")
+    p.add_argument("--voltages-file", default=None, metavar="FILE",
+                   help="CSV t,u1..uN: open-loop voltages (each row held from its t on)")
     common.add_json_arg(p)
     p.set_defaults(func=cmd_simulate)
