@@ -42,7 +42,7 @@ def test_the_slipping_example_shows_the_commands_own_output(capsys, monkeypatch)
     monkeypatch.chdir(ROOT)
     assert main(argv[1:]) == 0
     assert capsys.readouterr().out.rstrip("\n") == blocks[2]
-    assert main(["identify", argv[2]]) == 0
+    assert main(["identify", argv[2], "--slip", "off"]) == 0
     blind = capsys.readouterr().out
     x_mm = float(re.search(r"rms, voltages replayed: +x [\d.]+ -> ([\d.]+) mm", blind).group(1))
     assert f"without traction, the same log leaves {round(x_mm)} mm of rms error on x" in \

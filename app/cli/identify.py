@@ -105,7 +105,7 @@ def recorded_gains(args: argparse.Namespace, config):
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from sim.errors import ConfigError
-    from sim.identify import check_holdout, identify, parse_fit
+    from sim.identify import check_holdout, identify, identify_with_slip, parse_fit
     from sim.robotlog import read_log
 
     config = common.config_from(args)
@@ -116,7 +116,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         raise ConfigError(f"--holdout must be a number (got {args.holdout!r})") from None
     config, source, differ = recorded_gains(args, config)
     log = read_log(args.log, config.controller.rate_hz, args.topic, args.voltage_topic)
-    result = identify(log, config, keys, holdout=holdout, controller_source=source)
+    fit = identify_with_slip if args.slip == "refit" else identify
+    result = fit(log, config, keys, holdout=holdout, controller_source=source)
     saved, refused = _save(args, config, result, keys)
     if args.json:
         out = result.to_dict()
@@ -176,6 +177,8 @@ def _print_text(log, config, result) -> None:
         prof = "  ".join(f"{f}: {c:.4g}" for f, c in result.latency_profile)
         edge = " (best at the end of the range)" if result.latency_edge else ""
         print(f"latency profile (frames: cost){edge}: {prof}")
+    if result.slip is not None:
+        print(f"slip: {result.slip['action']}")
     for w in result.warnings:
         print(f"warning: {w}")
 
@@ -202,6 +205,10 @@ def register(sub) -> None:
                    help="the preset whose controller (gains, limits, mapping) the log was "
                    "recorded with (default: the log's '# omnituner preset:' line, else "
                    "--preset)")
+    p.add_argument("--slip", choices=("refit", "off"), default="refit",
+                   help="refit: when the residuals carry slip's signature, refit on the "
+                   "traction plant with plant.friction_mu and say which windows slipped "
+                   "(default); off: fit the model as configured")
     p.add_argument("--force", action="store_true",
                    help="save the preset even when the fit's trust is 'fails'")
     p.add_argument("--holdout", default="0.25", metavar="F",
