@@ -766,7 +766,7 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
         closed = (_closed_loop_rms(base, zf, lat0, base.step.start),
                   _closed_loop_rms(_with_values(base, final, lat), zf, lat, start))
     trust = _verdict(reasons, misfit, prob, x, bounds, config, fitted, identifiable,
-                     validation, honest, warnings)
+                     validation, honest, warnings, bool(combos))
     if progress is not None:
         progress(1.0, "done")
     return IdentifyResult(
@@ -868,7 +868,7 @@ def _residual_reasons(reasons: list[str], misfit: list[str], prob: _Problem, con
 def _verdict(reasons: list[str], misfit: list[str], prob: _Problem, x: np.ndarray, bounds,
              config: Config, fitted: dict[str, Estimate], identifiable: bool,
              validation: dict[str, float] | None, honest: Honest,
-             warnings: list[str]) -> str:
+             warnings: list[str], has_ratios: bool = False) -> str:
     """``good``, ``poor`` or ``fails``; appends the reasons. Fails: residuals far above a
     camera's noise, a prediction of the held-out window worse than the nominal
     constants', a value or start correction on a search bound, nothing determined.
@@ -896,12 +896,12 @@ def _verdict(reasons: list[str], misfit: list[str], prob: _Problem, x: np.ndarra
         fails = True
         reasons.append("a value ended at the edge of its search")
     values = [k for k, e in fitted.items() if k != LATENCY]
-    if values and all(fitted[k].value is None for k in values):
+    if values and all(fitted[k].value is None for k in values) and not has_ratios:
         fails = True
         reasons.append("no value was determined")
     elif not identifiable:
         poor = True
-        reasons.append("not every value is determined (see the warnings)")
+        reasons.append("not every value is determined: see the warnings")
     if any("tips in the fitted replay" in w for w in warnings):
         poor = True
         reasons.append("the robot tips in the fitted replay")

@@ -185,3 +185,28 @@ def test_tune_warns_on_a_preset_from_a_poor_fit(tmp_path, capsys):
     assert code == 0
     assert out.startswith("warning: preset 'fitted' comes from a fit of trust poor")
     assert "plant: exact" in out.splitlines()[1]
+
+
+def test_a_slipping_log_is_refitted_with_traction_by_the_default_command():
+    """Issue 19 item 4, on the shipped slipping log (pymunk, friction 0.4, each wheel
+    slips at the start, 2 frames late, camera noise): the plain fit returns α at half
+    its value; the default command sees slip's signature, refits on the traction plant,
+    and gets α and β within 5 % and inside their intervals, the latency exactly."""
+    from pathlib import Path
+
+    from sim.identify import identify_with_slip
+    from sim.robotlog import read_log
+
+    path = Path(__file__).resolve().parent.parent / "static" / "example-log-slip.csv"
+    log = read_log(path, 50.0)
+    res = identify_with_slip(log, cfg())
+    assert res.slip is not None and res.slip["detected"] is True
+    assert res.model == "exact+traction" and res.trust != "fails"
+    assert res.slip["windows"] and res.slip["windows"][0]["start"] < 0.2
+    assert any(r.startswith("slip: the log slips") for r in res.reasons)
+    for key, truth in (("motor.alpha", 1.2), ("motor.beta", 11.5)):
+        e = res.fitted[key]
+        assert e.value == pytest.approx(truth, rel=0.05)
+        assert e.ci95[0] <= truth <= e.ci95[1]
+    assert res.fitted["plant.camera_latency"].value == 2
+    assert res.fitted["plant.friction_mu"].value == pytest.approx(0.4, rel=0.05)
