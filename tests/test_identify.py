@@ -271,7 +271,8 @@ def test_a_log_that_never_slips_bounds_friction_from_below_only():
     log = make_log(r.t, r.measured)  # no target column: the config gives the target
     known = cfg("plant.traction=on", "step.target=0.05,0.02,0.1", f"motor.alpha={ALPHA}",
                 f"motor.beta={BETA}", f"plant.camera_latency={LATENCY}")
-    res = identify(log, known, "plant.friction_mu")
+    # the whole log: the bound below is the largest force of all of it
+    res = identify(log, known, "plant.friction_mu", holdout=0.0)
     assert res.fitted["plant.friction_mu"].value is None
     assert not res.identifiable
     assert any("bounds plant.friction_mu from below only" in w for w in res.warnings)
