@@ -390,7 +390,7 @@ def _tune_loop(config: Config, loop: str, specs: Specs, trials: list[Trial],
         # got there because nothing inside the range would do (issue 19)
         met = False
         note = (f"{loop}: not met: the model does not reach the specs inside the gain "
-                f"limits ({corner})")
+                f"limits ({corner})" + (f"; {note}" if note else ""))
     return s.best[1], s.best[2], met, note
 
 
