@@ -130,6 +130,10 @@ POOR_NOISE_FACTOR = 2.0
 #: Honest std this many times the white-noise std: the residuals are not white [-].
 POOR_INFLATION = 3.0
 TRUST = ("good", "poor", "fails")
+#: Hold a share out on the traction plant too. Off: fitted on its first 75 %, the shipped
+#: slipping log left α and β on the edge of their search (measured; not understood yet),
+#: where the whole log gives them within 0.3 %.
+TRACTION_HOLDOUT = False
 
 
 @dataclass(frozen=True)
@@ -690,7 +694,7 @@ def identify(log: RobotLog, config: Config, fit: str | Iterable[str] = DEFAULT_F
     u, warnings = _known_input(log, base, keys)
     reasons: list[str] = []
     full_log = log
-    log = _fit_part(log, holdout, reasons)
+    log = _fit_part(log, holdout, reasons, base.plant.traction)
     n_fit = log.samples
     structural = all(k in cont for k in SCALE_KEYS)
     names, phi0, to_params, (lo, hi) = _parametrization(base, cont, structural)
@@ -799,9 +803,15 @@ def _predict_all(prob: _Problem, full_log: RobotLog, u: np.ndarray, fitted: tupl
     return full, full0, _validation(full[n_fit:], full0[n_fit:], vprob.z[n_fit:])
 
 
-def _fit_part(log: RobotLog, holdout: float, reasons: list[str]) -> RobotLog:
-    """The first ``1 - holdout`` of ``log`` (the whole log if the rest is too short)."""
+def _fit_part(log: RobotLog, holdout: float, reasons: list[str],
+              traction: bool = False) -> RobotLog:
+    """The first ``1 - holdout`` of ``log`` (the whole log if the rest is too short, or
+    on the traction plant: see :data:`TRACTION_HOLDOUT`)."""
     if holdout <= 0:
+        return log
+    if traction and not TRACTION_HOLDOUT:
+        reasons.append("no validation: a fit on the traction plant uses the whole log (on "
+                       "the first 75 % of the shipped slipping log it did not converge)")
         return log
     n_fit = int(round(log.samples * (1.0 - holdout)))
     if n_fit < MIN_SAMPLES or log.samples - n_fit < MIN_HOLDOUT:
