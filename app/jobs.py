@@ -252,13 +252,11 @@ def tune_job(config, specs, loop, sampled, progress):
     return result, ghost_trials(config, result)
 
 
-def fit_job(log, config, keys, controller_source="preset", progress=None):
-    """The Robot data folder's job: :func:`sim.identify.identify` of ``keys`` to ``log``
-    (``controller_source``: where the gains in ``config`` came from)."""
+def fit_job(log, config, keys, progress=None):
+    """The Robot data folder's job: :func:`sim.identify.identify` of ``keys`` to ``log``."""
     from sim.identify import identify
 
-    return identify(log, config, keys, progress=progress,
-                    controller_source=controller_source)
+    return identify(log, config, keys, progress=progress)
 
 
 def simulate_job(config):

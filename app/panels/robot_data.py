@@ -20,6 +20,7 @@ import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
+from dataclasses import replace
 from pathlib import Path
 
 import viser
@@ -269,8 +270,9 @@ class RobotDataPanel:
         seq, log, config, keys, source = request
         if self._stale(seq):
             raise JobCancelled("replaced by a newer request")
-        return run_in(self._offload, fit_job, log, config, keys, source,
-                      progress=self._progress)
+        result = run_in(self._offload, fit_job, log, config, keys, progress=self._progress)
+        # the job runner passes its arguments by position: the gains' source is set here
+        return replace(result, controller={**(result.controller or {}), "source": source})
 
     def recorded_config(self, config: Config) -> tuple[Config, str, list[str]]:
         """(``config`` with the gains the log was recorded with, where they came from,
