@@ -23,6 +23,7 @@ from . import (
     limit,
     perfmap,
     preset,
+    replay,
     robust,
     runout,
     serve,
@@ -34,7 +35,7 @@ from .common import EXIT_USAGE, Parser, one_line, write_output
 
 #: The command modules, in the order ``omnituner --help`` lists them.
 COMMANDS = (kinematics, simulate, runout, tune, robust, perfmap, analyze, identify, inspect,
-            limit, track, preset, serve)
+            replay, limit, track, preset, serve)
 
 
 def build_parser() -> argparse.ArgumentParser:
