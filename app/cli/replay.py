@@ -7,6 +7,7 @@ import json
 import sys
 
 from . import common
+from .logargs import add_log_args, log_options
 
 
 def fitted_config(config, path: str):
@@ -33,8 +34,8 @@ def fitted_config(config, path: str):
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    from sim.bagguard import load_log
     from sim.replay import replay
-    from sim.robotlog import read_log
 
     from .identify import recorded_gains
 
@@ -42,7 +43,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.fit:
         config = fitted_config(config, args.fit)
     config, source, differ = recorded_gains(args, config)
-    log = read_log(args.log, config.controller.rate_hz)
+    log = load_log(args.log, config.controller.rate_hz, opts=log_options(args))
     result = replay(log, config, args.mode)
     if args.json:
         doc = result.to_dict()
@@ -65,7 +66,7 @@ def register(sub) -> None:
     p = sub.add_parser("replay", help="re-simulate a robot log as it was recorded",
                        description="Re-simulate a log: open loop on its voltages, or "
                        "closed loop toward its set points with the controller it ran.")
-    p.add_argument("log", help="CSV file or ROS 2 bag")
+    add_log_args(p)
     common.add_config_args(p)
     p.add_argument("--fit", default=None, metavar="FIT.json",
                    help="the constants of an identification (omnituner identify --json)")
