@@ -1,8 +1,18 @@
 """The 3D view of one session: the robot drawn from its geometry, start and target,
-the path, and a playback of the response.
+the path, and a playback of the response on request (the Step folder's Replay).
 
 Nodes are created once and then moved (``.position`` / ``.wxyz``); the robot's own
 nodes are rebuilt only when its geometry changes.
+
+Every frame of the 3D canvas costs the browser far more than the rest of the page:
+with software WebGL (a headless or GPU-less browser) each frame is drawn on the CPU
+and read back synchronously on the page's main thread (measured: 100-500 ms a frame
+on this project's 2-core machine, see BENCHMARKS.md "The page's idle cost"), so
+while frames are drawn the page takes no keystrokes and shows no new metrics. A new
+result therefore moves the robot to its final pose beside the whole path in one
+update and is not played back on its own: a playback at :data:`FPS` would be 20
+frames a second for the whole run. The default lights cast no shadows (a shadow pass
+per frame; a flat robot on a flat field shows nothing by them).
 """
 
 from __future__ import annotations
@@ -22,10 +32,6 @@ from sim.simulate import SimResult
 WHEEL_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
                 (148, 103, 189), (140, 86, 75))
 FPS = 20.0
-#: Playback starts once the settings have rested this long [s]: while a person drags a
-#: slider the plots update at once and the robot simply shows its final pose, and a
-#: (software-rendered) animation never competes with the plot updates.
-PLAY_DELAY = 0.6
 
 
 def yaw_quat(theta: float) -> tuple[float, float, float, float]:
@@ -43,8 +49,9 @@ class RobotScene:
                  on_target: Callable[[float, float, float], None]) -> None:
         self.scene = scene
         scene.set_up_direction("+z")
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
         scene.add_grid("/field", width=4.0, height=4.0, plane="xy", cell_size=0.1,
-                       section_size=0.5, position=(0.0, 0.0, -0.001))
+                       section_size=0.5, position=(0.0, 0.0, -0.001), shadow_opacity=0.0)
         self.robot = scene.add_frame("/robot", show_axes=False)
         self.start = scene.add_frame("/start", axes_length=0.08, axes_radius=0.004)
         self.target = scene.add_transform_controls(
@@ -73,9 +80,11 @@ class RobotScene:
             x, y, _ = (float(v) for v in self.target.position)
             self._on_target(x, y, quat_yaw(self.target.wxyz))
 
-        self._result: SimResult | None = None
+        self._result: SimResult | None = None  # the result being played back
+        self._last: SimResult | None = None  # the result shown
         self._play_from = 0.0
         self._wake = threading.Event()
+        self._pose_lock = threading.Lock()
         self._closed = False
         self.frame_errors = 0  # frames that could not be drawn (playback goes on)
         self._player = threading.Thread(target=self._play_loop, daemon=True, name="playback")
@@ -118,7 +127,8 @@ class RobotScene:
 
     # -- updates -----------------------------------------------------------------------
     def show(self, result: SimResult, reference: SimResult | None = None) -> None:
-        """Draw a new result and play it back from the start."""
+        """Draw a new result: its path, and the robot at its final pose (no playback
+        until :meth:`replay`)."""
         cfg = result.config
         self._build_robot(cfg.robot)
         self.target.visible = True
@@ -150,13 +160,11 @@ class RobotScene:
                 self._ref_path.visible = True
         elif self._ref_path is not None:
             self._ref_path.visible = False
-        self._result = result
-        self._pose_at(result, len(result.t) - 1)
-        self.replay(result, delay=PLAY_DELAY)
+        self._show_final(result)
 
     def show_path(self, track, config, show_target: bool = False) -> None:
         """Draw a tracking run (:class:`sim.track.TrackResult`): the path as a dark line,
-        the robot's trace over it, and play the run back."""
+        the robot's trace over it, the robot at its final pose."""
         self._build_robot(config.robot)
         self.target.visible = show_target
         ref = np.asarray(track.reference[:, :2], dtype=float)
@@ -180,13 +188,24 @@ class RobotScene:
         x0, y0, t0 = (float(v) for v in track.reference[0])
         self.start.position = (x0, y0, 0.0)
         self.start.wxyz = yaw_quat(t0)
-        self._result = track
-        self._pose_at(track, len(track.t) - 1)
-        self.replay(track, delay=PLAY_DELAY)
+        self._show_final(track)
+
+    def _show_final(self, result) -> None:
+        """``result`` is the one shown: a playback under way stops, the robot stands at
+        its last pose."""
+        with self._pose_lock:
+            self._result = None  # the player, if it runs, stops at its next frame
+            self._last = result
+            self._pose_at(result, len(result.t) - 1)
+        self._wake.set()
 
     def replay(self, result: SimResult | None = None, delay: float = 0.0) -> None:
-        if result is not None:
-            self._result = result
+        """Play ``result`` (default: the one shown) back from its start, after ``delay``
+        seconds."""
+        result = result if result is not None else self._last
+        if result is None:
+            return
+        self._result = result
         self._play_from = time.monotonic() + delay
         self._wake.set()
 
@@ -213,7 +232,9 @@ class RobotScene:
                     continue
                 k = min(len(r.t) - 1, int(elapsed / (r.t[1] - r.t[0])) if len(r.t) > 1 else 0)
                 try:
-                    self._pose_at(r, k)
+                    with self._pose_lock:  # never over the final pose of a newer result
+                        if self._result is r:
+                            self._pose_at(r, k)
                 except Exception:  # noqa: BLE001 - one lost frame never ends playback
                     self.frame_errors += 1
                 if k >= len(r.t) - 1:
