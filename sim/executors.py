@@ -9,7 +9,11 @@ results, in the order of the items.
 * :class:`SerialExecutor` (``serial``): this process, one chunk after another.
 * :class:`LocalExecutor` (``local``, the default): this process split over local worker
   processes, one per core; the pool is started on first use and kept for the life of
-  the executor.
+  the executor. Each worker runs one numerical thread (BLAS/OpenMP limited to 1: the
+  parallelism is the workers), ignores Ctrl-C (the parent ends it), and ends with its
+  parent however the parent ends: ``PR_SET_PDEATHSIG`` on Linux, and on every system a
+  thread that watches the parent's pid. Leaving the executor on an exception (Ctrl-C
+  included) kills the workers instead of waiting for the chunks under way.
 * :class:`DaskExecutor` (``dask``): an existing ``distributed`` cluster at
   ``scheduler`` (e.g. ``tcp://HOST:8786``), or without one a local Dask cluster started
   for the run. The workers must be able to import omnituner's ``sim`` package.
@@ -17,9 +21,15 @@ results, in the order of the items.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
 import multiprocessing
 import os
+import signal
+import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -62,6 +72,51 @@ def _context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("spawn")
 
 
+#: How often a worker checks that its parent still lives [s] (where no
+#: ``PR_SET_PDEATHSIG`` ends it at once).
+PARENT_POLL = 0.2
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+#: The environment variables that set a numerical library's thread count.
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+               "BLIS_NUM_THREADS", "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+def _die_with(parent: int, from_main_thread: bool) -> None:
+    """End this process when ``parent`` ends. (Linux sends ``PR_SET_PDEATHSIG`` when the
+    parent's *thread* that started this process ends, so it is asked for only when that
+    was the main thread.)"""
+    if from_main_thread and sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the watcher below still holds
+    if os.getppid() != parent:  # the parent died before the line above
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
+
+
+def _worker_init(parent: int, from_main_thread: bool) -> None:
+    """A local worker's start: one numerical thread, Ctrl-C left to the parent, and an
+    end with the parent."""
+    for var in THREAD_VARS:
+        os.environ[var] = "1"  # for any library loaded from now on
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)  # the ones already loaded (numpy's BLAS, after a fork)
+    except ImportError:
+        pass
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with(parent, from_main_thread)
+
+
 class LocalExecutor(SerialExecutor):
     """Chunks over local worker processes (default: one per core)."""
 
@@ -75,13 +130,30 @@ class LocalExecutor(SerialExecutor):
         if self.workers == 1 or len(items) <= 1:
             return [fn(item) for item in items]
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context())
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context(),
+                                             initializer=_worker_init,
+                                             initargs=(os.getpid(), threading.current_thread()
+                                                       is threading.main_thread()))
         return list(self._pool.map(fn, items))
 
-    def close(self) -> None:
+    def worker_pids(self) -> list[int]:
+        """The pids of the worker processes running now."""
+        pool = self._pool
+        return sorted(getattr(pool, "_processes", None) or {}) if pool is not None else []
+
+    def close(self, kill: bool = False) -> None:
+        """Stop the workers: after their chunks, or with ``kill`` at once."""
         pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        if pool is None:
+            return
+        if kill:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                with contextlib.suppress(Exception):
+                    proc.kill()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(kill=exc_type is not None)
 
 
 class DaskExecutor(SerialExecutor):

@@ -1,0 +1,134 @@
+"""The local executor's workers end with the command that started them (issue 26, item 13):
+``omnituner map`` killed with SIGTERM or SIGKILL, or stopped with Ctrl-C, leaves no
+worker process behind. Each test waits (a bounded loop) for the command's workers to
+appear, signals the command, then polls until every worker pid is gone; the bound is a
+deadline for a hang, not a measure of speed (bench/bench_robust.py times Ctrl-C)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sim.executors import LocalExecutor
+
+ROOT = Path(__file__).resolve().parent.parent
+#: A map big enough to be still running when it is signalled.
+MAP = [sys.executable, "-m", "app.cli", "map", "--n", "30", "--robust",
+       "--vary", "robot.mass=2.5:3.5", "--samples", "40", "--workers", "2", "--json"]
+DEADLINE = 60.0  # [s] for anything awaited here; a hang fails, slowness does not
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+            except OSError:
+                continue
+            if int(stat[stat.rfind(")") + 2:].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rfind(")") + 2] != "Z"
+
+
+def wait_for(what, message: str):
+    deadline = time.monotonic() + DEADLINE
+    while time.monotonic() < deadline:
+        if v := what():
+            return v
+        time.sleep(0.05)
+    raise AssertionError(message)
+
+
+def start_map() -> tuple[subprocess.Popen, list[int]]:
+    proc = subprocess.Popen(MAP, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True,
+                            env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    workers = wait_for(lambda: len(children(proc.pid)) >= 2 and children(proc.pid),
+                       "the map's workers did not start")
+    return proc, workers
+
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="reads /proc")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_the_workers_end_when_the_map_command_is_killed(sig):
+    proc, workers = start_map()
+    try:
+        assert all(alive(w) for w in workers)
+        proc.send_signal(sig)
+        proc.wait(DEADLINE)
+        wait_for(lambda: not any(alive(w) for w in workers),
+                 f"workers {workers} outlived the command ({sig.name})")
+    finally:
+        for w in workers:
+            if alive(w):
+                os.kill(w, signal.SIGKILL)
+
+
+def test_ctrl_c_ends_the_map_command_and_its_workers():
+    proc, workers = start_map()
+    try:
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+        assert proc.wait(DEADLINE) == 130
+        wait_for(lambda: not any(alive(w) for w in workers),
+                 f"workers {workers} outlived Ctrl-C")
+    finally:
+        for w in workers:
+            if alive(w):
+                os.kill(w, signal.SIGKILL)
+
+
+def _slow(x: float) -> float:
+    time.sleep(x)
+    return x
+
+
+def test_leaving_the_executor_on_an_error_kills_its_workers_at_once():
+    """An exception inside ``with LocalExecutor()`` does not wait for the chunks under
+    way (a 30 s chunk here): the workers are killed."""
+    import threading
+
+    ex = LocalExecutor(2)
+    pids: list[int] = []
+
+    def interrupt() -> None:
+        wait_for(lambda: len(ex.worker_pids()) >= 2, "no workers")
+        pids.extend(ex.worker_pids())
+        os.kill(os.getpid(), signal.SIGINT)  # a real signal wakes the waiting main thread
+
+    threading.Thread(target=interrupt, daemon=True).start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), ex:
+        ex.map(_slow, [30.0, 30.0, 30.0])
+    assert time.monotonic() - t0 < 30.0  # not a speed bound: it did not wait for a chunk
+    wait_for(lambda: not any(alive(p) for p in pids), f"workers {pids} still alive")
+
+
+def test_workers_run_one_numerical_thread():
+    with LocalExecutor(2) as ex:
+        limits = ex.map(_blas_threads, [0, 1])
+    assert limits == [1, 1]  # numpy's BLAS is loaded in each worker, limited to 1 thread
+
+
+def _blas_threads(_: int) -> int | None:
+    from threadpoolctl import threadpool_info
+
+    info = threadpool_info()
+    return max((i["num_threads"] for i in info), default=None)  # None: no pool loaded
