@@ -1,5 +1,12 @@
 """Fixtures for the browser tests: the real server in a subprocess, Chromium via Playwright.
 
+Pages: ``page`` is a fresh page (its own browser context) for each test, for tests that
+need one: a first load, cookies, a second tab, uploads, anything the preset reset
+cannot undo. ``shared_page`` is one page per test module, put back to the default
+preset through the page itself before each test (the Preset dropdown on the default,
+Reset to preset, the Response tab, the preset's metrics shown): a new page costs about
+20 s on a loaded 2-core machine, a reset a second or two.
+
 Chromium is Debian's (``/usr/bin/chromium``) or the one ``OMNITUNER_CHROMIUM`` names; a
 machine with Playwright's own browser installed can set ``OMNITUNER_CHROMIUM=playwright``.
 Without a browser the tests are skipped, except under CI (``CI=true``), where that fails.
@@ -59,7 +66,45 @@ def page(browser, server):
     context.close()
 
 
-def wait_ready(pg, timeout: float = 30_000) -> None:
+@pytest.fixture(scope="module")
+def _module_page(browser, server):
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    pg = context.new_page()
+    pg.goto(server.url)
+    wait_ready(pg)
+    yield pg
+    context.close()
+
+
+@pytest.fixture
+def shared_page(_module_page):
+    """The module's page, reset to the default preset (see the module docstring)."""
+    reset_page(_module_page)
+    return _module_page
+
+
+def reset_page(pg, timeout: float = 60_000) -> None:
+    """Back to the default preset through the page: the dropdown, Reset to preset, the
+    Response tab; done when the metrics show the preset's own run."""
+    from sim import load_preset, simulate
+    from sim.presets import DEFAULT_PRESET
+
+    from .ui import choose, row
+
+    want = repr(float(simulate(load_preset(DEFAULT_PRESET)).metrics["x"].overshoot_pct))
+    box = row(pg, "Preset").locator("input").first
+    if box.input_value() != DEFAULT_PRESET:
+        choose(pg, "Preset", DEFAULT_PRESET)
+    pg.get_by_role("button", name="Reset to preset", exact=True).click()
+    pg.get_by_role("tab", name="Response").click()
+    pg.wait_for_function(
+        "(w) => document.querySelector('[data-metric=\"x.overshoot_pct\"]')"
+        "?.getAttribute('data-value') === w", arg=want, timeout=timeout)
+
+
+def wait_ready(pg, timeout: float = 120_000) -> None:
+    """The page is built: its metrics table and status line (a deadline for a hang: a
+    page took 84-112 s on the 2-core machine at a load average of 24)."""
     pg.wait_for_selector('[data-metric="x.overshoot_pct"]', timeout=timeout)
     pg.wait_for_selector("#ot-status", timeout=timeout)
 

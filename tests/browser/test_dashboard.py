@@ -12,51 +12,51 @@ from .ui import choose, metric, set_value, wait_metric_change
 pytestmark = pytest.mark.browser
 
 
-def test_page_loads_with_controls_and_plots(page):
+def test_page_loads_with_controls_and_plots(shared_page):
     for label in ("Position Kp [V/m]", "Heading Kd [V·s/rad]", "Wheel 2 angle [°]",
                   "Rollers per wheel", "Target x [m]"):
-        assert page.locator("label", has_text=label).count() >= 1, label
-    assert page.locator(".uplot").count() >= 3
-    assert page.locator("#ot-status").get_attribute("data-stable") == "true"
+        assert shared_page.locator("label", has_text=label).count() >= 1, label
+    assert shared_page.locator(".uplot").count() >= 3
+    assert shared_page.locator("#ot-status").get_attribute("data-stable") == "true"
     # the shown metrics are the preset's, simulated on the default pymunk plant
     expected = simulate(load_preset("robopersia-2005")).metrics["x"].overshoot_pct
-    assert float(metric(page, "x.overshoot_pct")) == pytest.approx(expected, rel=1e-9)
-    shot(page, "dashboard")
+    assert float(metric(shared_page, "x.overshoot_pct")) == pytest.approx(expected, rel=1e-9)
+    shot(shared_page, "dashboard")
 
 
-def test_changing_position_kp_changes_the_metrics(page):
-    old = metric(page, "x.overshoot_pct")
-    set_value(page, "Position Kp [V/m]", 120)
-    new = wait_metric_change(page, "x.overshoot_pct", old)
+def test_changing_position_kp_changes_the_metrics(shared_page):
+    old = metric(shared_page, "x.overshoot_pct")
+    set_value(shared_page, "Position Kp [V/m]", 120)
+    new = wait_metric_change(shared_page, "x.overshoot_pct", old)
     expected = simulate(with_gains(load_preset("robopersia-2005"), "position", 120, 4))
     assert float(new) == pytest.approx(expected.metrics["x"].overshoot_pct, rel=1e-9)
     assert float(new) > float(old)  # Table 1: more Kp, more overshoot
 
 
-def test_changing_the_roller_count_moves_the_runout_marker(page):
-    page.get_by_role("tab", name="Wheels").click()
-    assert page.get_by_text("current (22)").count() == 1
-    set_value(page, "Rollers per wheel", 12)
-    page.get_by_text("current (12)").wait_for(timeout=15_000)
-    note = page.get_by_text("Run-out at").first.inner_text()
+def test_changing_the_roller_count_moves_the_runout_marker(shared_page):
+    shared_page.get_by_role("tab", name="Wheels").click()
+    assert shared_page.get_by_text("current (22)").count() == 1
+    set_value(shared_page, "Rollers per wheel", 12)
+    shared_page.get_by_text("current (12)").wait_for(timeout=15_000)
+    note = shared_page.get_by_text("Run-out at").first.inner_text()
     assert note.startswith("Run-out at 12 rollers: 0.569 mm")
-    shot(page, "runout-12")
+    shot(shared_page, "runout-12")
 
 
-def test_an_invalid_wheel_layout_shows_an_error_and_the_page_keeps_working(page):
-    old = metric(page, "x.overshoot_pct")
-    set_value(page, "Wheel 2 angle [°]", 0)
-    set_value(page, "Wheel 3 angle [°]", 0)
-    error = page.locator("#ot-error")
+def test_an_invalid_wheel_layout_shows_an_error_and_the_page_keeps_working(shared_page):
+    old = metric(shared_page, "x.overshoot_pct")
+    set_value(shared_page, "Wheel 2 angle [°]", 0)
+    set_value(shared_page, "Wheel 3 angle [°]", 0)
+    error = shared_page.locator("#ot-error")
     error.wait_for(timeout=15_000)
     assert "singular" in error.inner_text()
-    assert metric(page, "x.overshoot_pct") == old  # the last good result stays
-    shot(page, "singular-layout")
+    assert metric(shared_page, "x.overshoot_pct") == old  # the last good result stays
+    shot(shared_page, "singular-layout")
     # the session still works: fix the layout and the error goes
-    set_value(page, "Wheel 2 angle [°]", 120)
-    set_value(page, "Wheel 3 angle [°]", -120)
-    page.locator("#ot-error").wait_for(state="detached", timeout=15_000)
-    assert metric(page, "x.overshoot_pct") != old
+    set_value(shared_page, "Wheel 2 angle [°]", 120)
+    set_value(shared_page, "Wheel 3 angle [°]", -120)
+    shared_page.locator("#ot-error").wait_for(state="detached", timeout=15_000)
+    assert metric(shared_page, "x.overshoot_pct") != old
 
 
 def test_two_tabs_stay_independent(browser, server):
@@ -88,17 +88,17 @@ def test_two_tabs_stay_independent(browser, server):
     ctx.close()
 
 
-def test_mapping_choice_changes_the_coupling(page):
-    before = metric(page, "theta.coupling")
-    set_value(page, "Target x [m]", 0)
-    set_value(page, "Target θ [°]", 0)
+def test_mapping_choice_changes_the_coupling(shared_page):
+    before = metric(shared_page, "theta.coupling")
+    set_value(shared_page, "Target x [m]", 0)
+    set_value(shared_page, "Target θ [°]", 0)
     # the y-only step has landed once both the x and the θ axes report no step (the two
     # typed values land one after the other)
-    page.wait_for_function(
+    shared_page.wait_for_function(
         "() => ['x', 'theta'].every(a => document.querySelector("
         "`[data-metric=\"${a}.status\"]`)?.textContent === 'no step')", timeout=30_000)
-    old = metric(page, "theta.coupling")
+    old = metric(shared_page, "theta.coupling")
     assert old != before
-    choose(page, "Mapping", "compensated")
-    new = wait_metric_change(page, "theta.coupling", old)
+    choose(shared_page, "Mapping", "compensated")
+    new = wait_metric_change(shared_page, "theta.coupling", old)
     assert float(new) < float(old) / 4
