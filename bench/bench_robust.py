@@ -12,6 +12,11 @@ On robopersia-2005 (the batch runs its ``exact`` model), medians over interleave
   gathering the traces; starting the cluster is reported on its own.
 
     python bench/bench_robust.py [--repeats 5] [--big-repeats 3] [--samples 10000] [--json]
+    python bench/bench_robust.py --local-only --samples 2000 --big-repeats 3
+
+``--local-only``: only ``robust`` on one process against the local workers (no maps, no
+tuning, no Dask), the workers started before the timing (they are started once per
+executor).
 """
 
 from __future__ import annotations
@@ -39,9 +44,13 @@ def main() -> int:
     ap = timing_parser(__doc__, repeats=5)
     ap.add_argument("--big-repeats", type=int, default=3)
     ap.add_argument("--samples", type=int, default=10_000)
+    ap.add_argument("--local-only", action="store_true",
+                    help="only robust, one process against local workers")
     args = ap.parse_args()
     config = load_preset("robopersia-2005")
     box = Box(tuple(parse_vary(t, config) for t in BOX))
+    if args.local_only:
+        return local_only(config, box, args)
     specs = Specs(rise_time=0.7, overshoot_pct=10.0)
     serial, local = SerialExecutor(), LocalExecutor()
     t0 = time.perf_counter()
@@ -93,6 +102,32 @@ def main() -> int:
         print(f"    {label:16} {big[k]:7.2f} s  {rate[k]:8.0f} samples/s  "
               f"{rate[k] / rate['robust_serial']:5.2f}x one process")
     print(f"  (starting the 2-worker Dask cluster: {dask_start:.2f} s, not in its time)")
+    return 0
+
+
+def local_only(config, box: Box, args) -> int:
+    serial, local = SerialExecutor(), LocalExecutor()
+    try:
+        robust(config, sample_box(config, box, 100, 0, local))  # start the workers
+        n = args.samples
+        big = interleaved_medians({
+            f"robust_{name}": (lambda ex=ex: robust(config, sample_box(config, box, n, 0, ex)))
+            for name, ex in (("serial", serial), ("local", local))}, args.big_repeats)
+    finally:
+        local.close()
+    rows = n + len(box.corners())
+    out = {**{f"{k}_s": v for k, v in big.items()}, "samples": rows,
+           "local_vs_serial": big["robust_serial"] / big["robust_local"],
+           "local_workers": local.workers, "cores": os.cpu_count(),
+           "big_repeats": args.big_repeats, "load_avg_1min": os.getloadavg()[0]}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"robust, {rows} samples, medians of {args.big_repeats}; {os.cpu_count()} cores, "
+          f"load average {out['load_avg_1min']:.1f}")
+    print(f"  one process       {big['robust_serial']:7.2f} s")
+    print(f"  local x{local.workers}          {big['robust_local']:7.2f} s   "
+          f"{out['local_vs_serial']:.2f}x one process (target >= 1.7x on 2 quiet cores)")
     return 0
 
 
