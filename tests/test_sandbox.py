@@ -36,7 +36,7 @@ RECURSIVE_VIEW = (
 
 def _bag(tmp: Path, name: str = "bag") -> Path:
     n = 40
-    return write_bag(tmp / name, "sqlite3", [int(i * 2e7) for i in range(n)],
+    return write_bag(tmp / name, "sqlite3", [int(1e9 + i * 2e7) for i in range(n)],
                      [(0.001 * i, 0.0, 0.0) for i in range(n)])
 
 
