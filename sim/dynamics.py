@@ -4,7 +4,8 @@ These are the reference forms, written with P̂(θ) as the paper writes it; the 
 :mod:`sim.plants` use an equivalent body-frame form that is cheaper to integrate, and
 the tests hold the two to each other.
 
-* exact:  diag(m, m, J) q̈ = P̂(θ)^T (α U - β P̂(θ) q̇)
+* exact:  (diag(m, m, J) + m_w P̂ᵀP̂) q̈ = P̂(θ)^T (α U - β P̂(θ) q̇ - m_w θ̇ P̂'(θ) q̇), m_w the
+  rim and rotor inertia at each rim (:func:`sim.traction.rim_mass`; docs/physics.md)
 * paper:  diag(m, m, J) q̈ = α P̂(θ)^T U - (N/2) β diag(1, 1, 2L²) q̇   (eq. 23, transpose
   restored; the paper's 3β/2 is N = 3)
 * printed: eq. (23) literally, α P̂(θ) U without the transpose (3 wheels only); kept to
@@ -19,6 +20,7 @@ from scipy.integrate import solve_ivp
 from .config import Config
 from .errors import ConfigError
 from .kinematics import p_hat, symmetric_damping
+from .traction import rim_mass
 
 
 def world_accel(config: Config, q: np.ndarray, qdot: np.ndarray, U: np.ndarray,
@@ -29,7 +31,15 @@ def world_accel(config: Config, q: np.ndarray, qdot: np.ndarray, U: np.ndarray,
     M = np.array([r.mass, r.mass, r.inertia])
     U = np.asarray(U, dtype=float)
     if model == "exact":
-        return P.T @ (m.alpha * U - m.beta * (P @ qdot)) / M
+        mw = rim_mass(config)
+        if mw == 0.0:
+            return P.T @ (m.alpha * U - m.beta * (P @ qdot)) / M
+        # rim speeds v = P̂(θ) q̇, so v̇ = P̂ q̈ + θ̇ P̂'(θ) q̇: the world frame's Coriolis-like
+        # term -m_w θ̇ P̂ᵀ P̂' q̇ (P̂' rows: D_i turned by +90°, 0)
+        dP = np.column_stack([-P[:, 1], P[:, 0], np.zeros(P.shape[0])])
+        lhs = np.diag(M) + mw * P.T @ P
+        rhs = P.T @ (m.alpha * U - m.beta * (P @ qdot) - mw * qdot[2] * (dP @ qdot))
+        return np.linalg.solve(lhs, rhs)
     damping = m.beta * symmetric_damping(P.shape[0], r.L) @ qdot
     if model == "paper":
         return (m.alpha * P.T @ U - damping) / M

@@ -27,6 +27,7 @@ from .config import Config
 from .errors import ConfigError
 from .kinematics import damping_compensation, mapping_matrix, p_hat, symmetric_damping
 from .limits import gain_limits
+from .traction import rim_mass
 
 
 def _continuous(config: Config, theta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -37,6 +38,10 @@ def _continuous(config: Config, theta: float) -> tuple[np.ndarray, np.ndarray]:
         D = m.beta * symmetric_damping(r.n_wheels, r.L)
     else:
         D = m.beta * P.T @ P
+        mw = rim_mass(config)
+        if mw > 0:  # the wheels' inertia (sim.dynamics.world_accel); its Coriolis-like
+            # term is quadratic in the velocity, so it drops out of the linearization
+            Minv = np.linalg.inv(np.diag([r.mass, r.mass, r.inertia]) + mw * P.T @ P)
     A = np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 3)), -Minv @ D]])
     B_in = np.vstack([np.zeros((3, P.shape[0])), m.alpha * Minv @ P.T])
     return A, B_in

@@ -32,7 +32,7 @@ from ._backend import SCALAR, Backend
 from .config import Config
 from .kinematics import drive_directions, p_hat, symmetric_damping
 from .runout import hub_height
-from .traction import ROLL, Contacts, TractionTrace
+from .traction import ROLL, Contacts, TractionTrace, rim_mass
 
 #: Largest h·|rate| per RK4 step: keeps the step error far below a micrometre.
 RK4_STEP_BOUND = 0.2
@@ -50,11 +50,44 @@ def rippled_force(alpha_u: Any, v: Any, phi: Any, beta: float, wheel: tuple, cos
     return k * (alpha_u - beta * k * v), v * 1000.0 / h
 
 
-def damping_matrix(config: Config, model: str | None = None) -> np.ndarray:
-    """A in ν̇ = A ν + B_in U + rotating-frame term, shape (3, 3) [1/s, m/s², ...]."""
+def mass_matrix(config: Config, model: str | None = None) -> np.ndarray:
+    """M_eff = diag(m, m, J) + m_w P̂(0)ᵀP̂(0) [kg, kg m, kg m²], the body-frame mass matrix
+    with each wheel's rim and rotor seen at its rim (m_w of :func:`sim.traction.rim_mass`;
+    see docs/physics.md, "The wheels' inertia"). ``paper`` keeps eq. (23)'s diag(m, m, J)."""
     r = config.robot
-    minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
-    return -config.motor.beta * minv @ damping_gram(config, model or config.plant.model)
+    M = np.diag([r.mass, r.mass, r.inertia])
+    mw = 0.0 if (model or config.plant.model) == "paper" else rim_mass(config)
+    if mw == 0.0:
+        return M
+    p0 = p_hat(r.wheel_angles_deg, r.L)
+    return M + mw * p0.T @ p0
+
+
+def _inverse_mass(config: Config, model: str | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """(M_eff⁻¹, C): C = M_eff⁻¹ diag(m, m, J) multiplies the rotating frame's term
+    (ω v_y, -ω v_x, 0); both are the old diag(1/m, 1/m, 1/J) and None (C = I) with no
+    wheel inertia, so that case computes exactly what it did before."""
+    r = config.robot
+    M = mass_matrix(config, model)
+    if np.count_nonzero(M - np.diag(np.diag(M))) == 0 and M[0, 0] == r.mass \
+            and M[2, 2] == r.inertia:
+        return np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia]), None
+    minv = np.linalg.inv(M)
+    return minv, minv @ np.diag([r.mass, r.mass, r.inertia])
+
+
+def damping_matrix(config: Config, model: str | None = None) -> np.ndarray:
+    """A in ν̇ = A ν + B_in U + C (ω v_y, -ω v_x, 0), shape (3, 3): -β M_eff⁻¹ K."""
+    model = model or config.plant.model
+    minv, _ = _inverse_mass(config, model)
+    return -config.motor.beta * minv @ damping_gram(config, model)
+
+
+def rotation_matrix(config: Config, model: str | None = None) -> np.ndarray:
+    """C in ν̇ = A ν + B_in U + C (ω v_y, -ω v_x, 0): M_eff⁻¹ diag(m, m, J) (I without
+    wheel inertia), shape (3, 3)."""
+    _, C = _inverse_mass(config, model or config.plant.model)
+    return np.eye(3) if C is None else C
 
 
 def damping_gram(config: Config, model: str) -> np.ndarray:
@@ -67,10 +100,10 @@ def damping_gram(config: Config, model: str) -> np.ndarray:
     return p0.T @ p0
 
 
-def input_matrix(config: Config) -> np.ndarray:
-    """B_in in ν̇ = A ν + B_in U, shape (3, N): α M⁻¹ P̂(0)^T (the same for both models)."""
+def input_matrix(config: Config, model: str | None = None) -> np.ndarray:
+    """B_in in ν̇ = A ν + B_in U, shape (3, N): α M_eff⁻¹ P̂(0)^T."""
     r = config.robot
-    minv = np.diag([1 / r.mass, 1 / r.mass, 1 / r.inertia])
+    minv, _ = _inverse_mass(config, model or config.plant.model)
     return config.motor.alpha * minv @ p_hat(r.wheel_angles_deg, r.L).T
 
 
@@ -120,8 +153,9 @@ def member_config(config: Config, params: dict[str, Any], i: int) -> Config:
 def _batch_matrices(config: Config, model: str, params: dict[str, Any]):
     """A (3x3) and B_in (3xN) with entries that are arrays over the batch ``params``.
 
-    A = -β M⁻¹ K (K of :func:`damping_gram`) and B_in = α M⁻¹ P̂(0)^T: the same matrices
-    as :func:`damping_matrix` and :func:`input_matrix`, with α, β, m and J per member.
+    A = -β M_eff⁻¹ K (K of :func:`damping_gram`) and B_in = α M_eff⁻¹ P̂(0)^T: the same
+    matrices as :func:`damping_matrix` and :func:`input_matrix`, with α, β, m and J per
+    member. Also (1/m, 1/J) and, with wheel inertia, M_eff⁻¹ and C (3x3, else None).
     """
     r, m = config.robot, config.motor
     p0 = p_hat(r.wheel_angles_deg, r.L)
@@ -131,10 +165,25 @@ def _batch_matrices(config: Config, model: str, params: dict[str, Any]):
         return np.asarray(params[key], dtype=float) if key in params else default
 
     alpha, beta = get("motor.alpha", m.alpha), get("motor.beta", m.beta)
-    minv = (1.0 / get("robot.mass", r.mass),) * 2 + (1.0 / get("robot.inertia", r.inertia),)
-    A = [[-beta * minv[i] * float(K[i, j]) for j in range(3)] for i in range(3)]
-    B_in = [[alpha * minv[i] * float(p0[j, i]) for j in range(r.n_wheels)] for i in range(3)]
-    return A, B_in, alpha, beta, (minv[0], minv[2])
+    mass, inertia = get("robot.mass", r.mass), get("robot.inertia", r.inertia)
+    minv = (1.0 / mass,) * 2 + (1.0 / inertia,)
+    mw = 0.0 if model == "paper" else rim_mass(config)
+    if mw == 0.0:
+        A = [[-beta * minv[i] * float(K[i, j]) for j in range(3)] for i in range(3)]
+        B_in = [[alpha * minv[i] * float(p0[j, i]) for j in range(r.n_wheels)]
+                for i in range(3)]
+        return A, B_in, alpha, beta, (minv[0], minv[2]), None, None
+    mass_b, inertia_b = np.broadcast_arrays(np.asarray(mass, float), np.asarray(inertia, float))
+    diag = np.zeros(mass_b.shape + (3, 3))
+    diag[..., 0, 0] = diag[..., 1, 1] = mass_b
+    diag[..., 2, 2] = inertia_b
+    mi = np.linalg.inv(diag + mw * (p0.T @ p0))  # (..., 3, 3): M_eff⁻¹ per member
+    MK, MP, C = mi @ K, mi @ p0.T, mi @ diag
+    A = [[-beta * MK[..., i, j] for j in range(3)] for i in range(3)]
+    B_in = [[alpha * MP[..., i, j] for j in range(r.n_wheels)] for i in range(3)]
+    Mi = [[mi[..., i, j] for j in range(3)] for i in range(3)]
+    Cl = [[C[..., i, j] for j in range(2)] for i in range(3)]
+    return A, B_in, alpha, beta, (minv[0], minv[2]), Mi, Cl
 
 
 class _WheelBook:
@@ -227,8 +276,8 @@ class ModelPlant:
         self.dy = [float(v) for v in drive_directions(r.wheel_angles_deg)[:, 1]]
         self.L = r.L
         if params:
-            self.A, self.B_in, self.alpha, self.beta, self.minv = _batch_matrices(
-                config, self.model, params)
+            (self.A, self.B_in, self.alpha, self.beta, self.minv, self.Mi,
+             self.C) = _batch_matrices(config, self.model, params)
             size = len(np.atleast_1d(next(iter(params.values()))))
             if steps is not None:
                 self.steps = int(steps)
@@ -240,8 +289,13 @@ class ModelPlant:
                                  for i in range(size))
         else:
             self.A = [[float(v) for v in row] for row in damping_matrix(config, self.model)]
-            self.B_in = [[float(v) for v in row] for row in input_matrix(config)]
+            self.B_in = [[float(v) for v in row] for row in input_matrix(config, self.model)]
             self.minv = (1.0 / r.mass, 1.0 / r.inertia)
+            mi, C = _inverse_mass(config, self.model)
+            # with wheel inertia: M_eff⁻¹ (for the rippled forces) and C's first two columns
+            self.Mi = None if C is None else [[float(v) for v in row] for row in mi]
+            self.C = None if C is None else [[float(C[i, j]) for j in range(2)]
+                                             for i in range(3)]
             self.alpha, self.beta = config.motor.alpha, config.motor.beta
             self.steps = rk4_steps(config) if steps is None else int(steps)
         self.ripple = config.plant.roller_ripple
@@ -281,15 +335,28 @@ class ModelPlant:
                 fy = fy + self.dy[i] * f
                 ft = ft + f
                 dphi.append(rate)
-            m_inv, j_inv = self.minv
-            ax, ay, aw = fx * m_inv, fy * m_inv, ft * self.L * j_inv
+            if self.Mi is None:
+                m_inv, j_inv = self.minv
+                ax, ay, aw = fx * m_inv, fy * m_inv, ft * self.L * j_inv
+            else:
+                Mi, tau = self.Mi, ft * self.L
+                ax = Mi[0][0] * fx + Mi[0][1] * fy + Mi[0][2] * tau
+                ay = Mi[1][0] * fx + Mi[1][1] * fy + Mi[1][2] * tau
+                aw = Mi[2][0] * fx + Mi[2][1] * fy + Mi[2][2] * tau
         else:
             A = self.A
             ax = A[0][0] * vx + A[0][1] * vy + A[0][2] * w + g[0]
             ay = A[1][0] * vx + A[1][1] * vy + A[1][2] * w + g[1]
             aw = A[2][0] * vx + A[2][1] * vy + A[2][2] * w + g[2]
             dphi = []
-        return [c * vx - sn * vy, sn * vx + c * vy, w, ax + w * vy, ay - w * vx, aw] + dphi
+        pose_rate = [c * vx - sn * vy, sn * vx + c * vy, w]
+        if self.C is None:  # no wheel inertia: C = I
+            return pose_rate + [ax + w * vy, ay - w * vx, aw] + dphi
+        # ν̇ = M_eff⁻¹ F + C (ω v_y, -ω v_x, 0): the rotating frame's term acts on
+        # diag(m, m, J) only, since the rims' momentum is a spin about their axles
+        C, cx, cy = self.C, w * vy, -w * vx
+        return pose_rate + [ax + C[0][0] * cx + C[0][1] * cy, ay + C[1][0] * cx + C[1][1] * cy,
+                            aw + C[2][0] * cx + C[2][1] * cy] + dphi
 
     def advance(self, U: list[Any]) -> None:
         """Hold the wheel voltages U for one control period."""
@@ -352,6 +419,16 @@ class PymunkPlant(_WheelBook):
         self.substeps = config.plant.substeps
         self.dt = config.controller.period / self.substeps
         self.traction = config.plant.traction
+        # With wheel inertia Chipmunk's body keeps diag(m, m, J); it is pushed by
+        # F = M a, a = M_eff⁻¹ Q + (C - I) c (Q the wheel forces' resultant, c the
+        # rotating frame's term): G = M M_eff⁻¹ and H = M (C - I), first two columns.
+        mi, C = _inverse_mass(config, "exact")
+        self.rim: tuple | None = None
+        if C is not None:
+            M = np.diag([r.mass, r.mass, r.inertia])
+            H = M @ (C - np.eye(3))
+            self.rim = (tuple(tuple(float(v) for v in row) for row in M @ mi),
+                        tuple(tuple(float(v) for v in row[:2]) for row in H))
         if self.traction:
             self._book_init(config)
         self._lib = _chipmunk_lib(self.body, self.space) if fast else None
@@ -400,7 +477,23 @@ class PymunkPlant(_WheelBook):
                     g1 + k10 * vbx + k11 * vby + k12 * w,
                     g2 + k20 * vbx + k21 * vby + k22 * w)
 
-        self._substeps(affine)
+        self._substeps(affine if self.rim is None else self._with_rims(affine))
+
+    def _with_rims(self, resultant: Callable[[float, float, float],
+                                             tuple[float, float, float]]):
+        """``resultant`` (the wheel forces' F_x, F_y, τ) turned into the force that gives
+        Chipmunk's diag(m, m, J) body the acceleration of M_eff (see __init__)."""
+        (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = self.rim[0]  # type: ignore[index]
+        (h00, h01), (h10, h11), (h20, h21) = self.rim[1]  # type: ignore[index]
+
+        def force(vbx: float, vby: float, w: float) -> tuple[float, float, float]:
+            qx, qy, qt = resultant(vbx, vby, w)
+            cx, cy = w * vby, -w * vbx
+            return (g00 * qx + g01 * qy + g02 * qt + h00 * cx + h01 * cy,
+                    g10 * qx + g11 * qy + g12 * qt + h10 * cx + h11 * cy,
+                    g20 * qx + g21 * qy + g22 * qt + h20 * cx + h21 * cy)
+
+        return force
 
     def _substeps(self, body_force: Callable[[float, float, float],
                                              tuple[float, float, float]]) -> None:
@@ -440,7 +533,7 @@ class PymunkPlant(_WheelBook):
                 ft += f
             return fx, fy, L * ft
 
-        self._substeps(rippled)
+        self._substeps(rippled if self.rim is None else self._with_rims(rippled))
 
     def _advance_traction(self, U: list[float]) -> None:
         """Each substep: rolling/slipping modes, the body's acceleration of that mode
