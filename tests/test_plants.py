@@ -16,6 +16,8 @@ from sim.simulate import Camera, _run
 from tests.helpers import cfg
 
 OPEN_LOOP = [6.0, -4.0, 2.5]
+#: Eq. (23) has no wheel inertia: exact equals it only without the rims and rotors.
+NO_RIM = ("motor.rotor_inertia=0", "robot.wheel_inertia=0")
 
 
 def _reference(config, model="exact"):
@@ -38,7 +40,7 @@ def test_paper_rk4_matches_its_world_frame_equations():
 
 
 def test_paper_equals_exact_for_the_symmetric_robot():
-    exact = cfg("plant.model=exact", preset="symmetric-120")
+    exact = cfg("plant.model=exact", *NO_RIM, preset="symmetric-120")
     paper = cfg("plant.model=paper", preset="symmetric-120")
     np.testing.assert_allclose(damping_matrix(exact), damping_matrix(paper), atol=1e-12)
     a, b = simulate(exact), simulate(paper)
@@ -54,7 +56,7 @@ def test_paper_equals_exact_for_symmetric_layouts_of_3_to_6_wheels(n):
 
     angles = ",".join(f"{360.0 * i / n:g}" for i in range(n))
     over = (f"robot.wheel_angles_deg={angles}", "step.target=0.6,-0.4,2.0")
-    exact, paper = cfg("plant.model=exact", *over), cfg("plant.model=paper", *over)
+    exact, paper = cfg("plant.model=exact", *NO_RIM, *over), cfg("plant.model=paper", *over)
     np.testing.assert_allclose(damping_matrix(exact), damping_matrix(paper), atol=1e-12)
     q, qd, U = np.array([0.1, 0.2, 0.7]), np.array([0.3, -0.2, 1.1]), np.linspace(-3, 3, n)
     np.testing.assert_allclose(world_accel(exact, q, qd, U, "exact"),
@@ -75,7 +77,7 @@ def test_paper_differs_from_exact_on_the_asymmetric_robot():
     assert 2e-4 < d_small < 1e-2
     assert d_large > 1e-2
     # translational damping differs 1.43x between the body axes in the exact model
-    A = -damping_matrix(cfg("plant.model=exact"))
+    A = -damping_matrix(cfg("plant.model=exact", *NO_RIM))
     assert A[0, 0] / A[1, 1] == pytest.approx(1.766 / 1.234, rel=1e-3)
 
 
