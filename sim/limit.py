@@ -38,10 +38,11 @@ force ``f_i = α U_i - β v_i`` must stay within ``μ N_i`` (:mod:`sim.traction`
 static loads plus the load transfer of the body's acceleration) at both ends of every
 period. Each such bound adds a hinge residual ``max(0, |f_i| - μ N_i) / FORCE_TOL``
 to the least-squares problem, with its Jacobian from the same per-period derivatives
-chained forwards. The rim inertia is left out (the plant of the problem is ``exact``),
-and so is slipping on purpose: with one μ for rolling and slipping a slipping wheel
-passes no more than μ N either. The lower bound then uses ``min(a_max, μ g)``, since
-``|m a| = |Σ f_i D_i| <= Σ |f_i| <= μ Σ N_i = μ m g``.
+chained forwards. The plant (``exact``) carries the wheels' rim and rotor inertia, but
+the force bound leaves out its spin-up part ``m_w v̇_i`` (the floor force is
+``α U_i - β v_i - m_w v̇_i``), and so is slipping on purpose: with one μ for rolling
+and slipping a slipping wheel passes no more than μ N either. The lower bound then
+uses ``min(a_max, μ g)``, since ``|m a| = |Σ f_i D_i| <= Σ |f_i| <= μ Σ N_i = μ m g``.
 """
 
 from __future__ import annotations

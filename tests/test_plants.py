@@ -158,10 +158,14 @@ def _closed_loop_eigs(config, model: str) -> np.ndarray:
 
 
 def test_eq23_as_printed_is_unstable_where_the_exact_model_is_not():
-    """Gains for ω_n = 8 rad/s, ζ = 0.7 on the lumped per-axis model (physics notes)."""
+    """Gains for ω_n = 8 rad/s, ζ = 0.7 on the lumped per-axis model (physics notes),
+    with the wheels' inertia lumped in too (1.5 m_w per axis, 3 m_w L² in rotation)."""
+    from sim.traction import rim_mass
+
     base = cfg("plant.model=exact")
-    m, a, b, L, J = base.robot.mass, base.motor.alpha, base.motor.beta, base.robot.L, \
-        base.robot.inertia
+    a, b, L = base.motor.alpha, base.motor.beta, base.robot.L
+    mw = rim_mass(base)
+    m, J = base.robot.mass + 1.5 * mw, base.robot.inertia + 3 * mw * L**2
     wn, z = 8.0, 0.7
     kp, kd = m * wn**2 / (1.5 * a), (2 * z * wn * m - 1.5 * b) / (1.5 * a)
     kph, kdh = J * wn**2 / (3 * a * L), (2 * z * wn * J - 3 * b * L**2) / (3 * a * L)
