@@ -38,7 +38,7 @@ def traction(*extra: str, model: str = "exact"):
 @pytest.mark.parametrize("model", ["exact", "pymunk"])
 @pytest.mark.parametrize("loop", ["open", "closed"])
 def test_huge_mu_without_rim_inertia_is_todays_plant(model, loop):
-    today = cfg(f"plant.model={model}", "step.duration=2")
+    today = cfg(f"plant.model={model}", "step.duration=2", *NO_RIM)
     grip = traction("plant.friction_mu=1000", "step.duration=2", *NO_RIM, model=model)
     volts = OPEN if loop == "open" else None
     a, b = simulate(today, volts), simulate(grip, volts)
@@ -74,9 +74,11 @@ def test_huge_mu_with_rim_inertia_matches_a_hand_written_model():
     config = traction("plant.friction_mu=1000", "step.duration=1")
     res = simulate(config, OPEN)
     np.testing.assert_allclose(res.pose, _rim_reference(config, OPEN, 1.0), atol=2e-6)
-    # and the rim inertia is really there: today's plant is measurably ahead
-    today = simulate(cfg("plant.model=exact", "step.duration=1"), OPEN)
-    assert np.abs(today.pose - res.pose).max() > 1e-3
+    # the rolling plant carries the same inertia; without it the robot is measurably ahead
+    rolling = simulate(cfg("plant.model=exact", "step.duration=1"), OPEN)
+    np.testing.assert_allclose(rolling.pose, _rim_reference(config, OPEN, 1.0), atol=2e-6)
+    bare = simulate(cfg("plant.model=exact", "step.duration=1", *NO_RIM), OPEN)
+    assert np.abs(bare.pose - res.pose).max() > 1e-3
 
 
 # --- a slipping start --------------------------------------------------------------------
@@ -353,8 +355,10 @@ def test_tuning_runs_on_the_traction_plant():
             and a.metrics["rise_time"] is not None and b.metrics["rise_time"] is not None]
     fast = [(a, b) for a, b in same if a.metrics["rise_time"] < 0.6]
     assert fast
-    for a, b in fast:  # where the gains ask for more than the floor gives, it is slower
-        assert b.metrics["rise_time"] > a.metrics["rise_time"]
+    # where the gains ask for more than the floor gives, it is slower (both plants carry
+    # the wheels' inertia, so where the floor suffices the rise times are the same)
+    assert all(b.metrics["rise_time"] >= a.metrics["rise_time"] for a, b in fast)
+    assert any(b.metrics["rise_time"] > a.metrics["rise_time"] for a, b in fast)
     assert grip.gains != free.gains
 
 
@@ -371,9 +375,9 @@ def test_the_time_optimal_limit_keeps_every_wheel_rolling():
     u = np.asarray(lim.u)
     S = problem.rollout(u)
     assert problem.excess(problem.forces(S, u)).max() <= 0.05 * FORCE_TOL
-    # replayed on the traction plant (no rim inertia, as in the problem) it barely slips
+    # replayed on the traction plant (with the rim inertia, as in the problem) it barely slips
     plant = TractionPlant(cfg("plant.model=exact", "plant.traction=on",
-                              "plant.friction_mu=0.6", *NO_RIM))
+                              "plant.friction_mu=0.6"))
     for row in u.tolist():
         plant.advance(row)
     assert max(plant.slip_time) <= 3 * config.controller.period + 1e-9  # summed periods
