@@ -62,13 +62,14 @@ def _hand_loop(config, omega: np.ndarray) -> np.ndarray:
 
 
 def test_the_issue_example_has_its_true_phase_margin():
-    """Kp 30, Kd 8 (heading 3, 0.6), projection: 87.7° at 5.07 rad/s, where |L| = 1
-    (the polynomial-root margin said 28.3° at 0.74 rad/s, where |L| = 6.5)."""
+    """Kp 30, Kd 8 (heading 3, 0.6), projection: 86.6° at 4.93 rad/s, where |L| = 1
+    (87.7° at 5.07 rad/s before the plant carried the wheels' inertia; the
+    polynomial-root margin said 28.3° at 0.74 rad/s, where |L| = 6.5)."""
     c = cfg(*ISSUE_GAINS)
     a = analyze(c)
     assert a.stable
-    assert a.phase_margin_deg == pytest.approx(87.7, abs=0.05)
-    assert a.gain_crossover == pytest.approx(5.07, abs=0.01)
+    assert a.phase_margin_deg == pytest.approx(86.6, abs=0.05)
+    assert a.gain_crossover == pytest.approx(4.93, abs=0.01)
     L = _hand_loop(c, np.array([a.gain_crossover, a.phase_crossover]))
     assert abs(L[0]) == pytest.approx(1.0, abs=1e-6)
     assert 180 + math.degrees(np.angle(L[0])) == pytest.approx(a.phase_margin_deg, abs=1e-4)
@@ -207,7 +208,7 @@ def test_analyze_cli_reports_the_new_margins(capsys):
     assert main(["analyze", "--json", *sum((["--set", o] for o in ISSUE_GAINS), [])]) == 0
     m = json.loads(capsys.readouterr().out)["margins"]
     c = cfg(*ISSUE_GAINS)
-    assert m["phase_margin_deg"] == pytest.approx(87.7, abs=0.05)
+    assert m["phase_margin_deg"] == pytest.approx(86.6, abs=0.05)
     assert m["motor_gain_margin"] == pytest.approx(motor_gain_margin(c), rel=1e-9)
     assert m["delay_margin_frames"] == delay_margin_frames(c)
     assert main(["analyze", *sum((["--set", o] for o in ISSUE_GAINS), [])]) == 0
