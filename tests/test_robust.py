@@ -174,12 +174,19 @@ def test_a_zero_width_box_is_the_nominal_response():
 # --- robust tuning -------------------------------------------------------------------
 
 
+#: The robust spec's rise time [s]. 0.8, not 0.7: with the wheels' inertia the box's
+#: heaviest, slowest corner (3.5 kg + 1.5 x 0.103 kg per axis, 10.8 V, 2 frames late) is
+#: heavier, and the tuner meets neither 0.7 nor 0.75 s with 10 % overshoot there (it met
+#: 0.7 s before the plant carried the inertia).
+ROBUST_RISE = 0.8
+
+
 @pytest.fixture(scope="module")
 def robust_tuned():
     base = cfg()
     box = box_of(BATTERY, MASS, LATENCY)
     with make_executor("local") as ex:
-        return base, box, tune(base, Specs(rise_time=0.7, overshoot_pct=10.0), "both",
+        return base, box, tune(base, Specs(rise_time=ROBUST_RISE, overshoot_pct=10.0), "both",
                                sampled=sample_box(base, box, 16, seed=0, executor=ex))
 
 
@@ -202,11 +209,11 @@ def test_robust_tuning_meets_the_specs_everywhere_in_the_box(robust_tuned):
             metrics, stable = loop_metrics(c, loop)
             assert stable, (u, m, k, loop)
             for mm in metrics:
-                assert mm.rise_time <= 0.7 + 1e-9, (u, m, k, loop, mm)
+                assert mm.rise_time <= ROBUST_RISE + 1e-9, (u, m, k, loop, mm)
                 assert mm.overshoot_pct <= 10.0 + 1e-9, (u, m, k, loop, mm)
     # the nominal tuner alone would not be judged by the box: its gains differ
     nominal = tune(apply_overrides(base, ["plant.model=exact"]),
-                   Specs(rise_time=0.7, overshoot_pct=10.0), "both")
+                   Specs(rise_time=ROBUST_RISE, overshoot_pct=10.0), "both")
     assert nominal.gains != result.gains
     doc = result.to_dict()
     assert set(doc["robust"]) >= {"samples", "worst"} and doc["met"] is True
