@@ -16,6 +16,8 @@ from sim.simulate import Camera, _run
 from tests.helpers import cfg
 
 OPEN_LOOP = [6.0, -4.0, 2.5]
+#: Eq. (23) has no wheel inertia: exact equals it only without the rims and rotors.
+NO_RIM = ("motor.rotor_inertia=0", "robot.wheel_inertia=0")
 
 
 def _reference(config, model="exact"):
@@ -38,7 +40,7 @@ def test_paper_rk4_matches_its_world_frame_equations():
 
 
 def test_paper_equals_exact_for_the_symmetric_robot():
-    exact = cfg("plant.model=exact", preset="symmetric-120")
+    exact = cfg("plant.model=exact", *NO_RIM, preset="symmetric-120")
     paper = cfg("plant.model=paper", preset="symmetric-120")
     np.testing.assert_allclose(damping_matrix(exact), damping_matrix(paper), atol=1e-12)
     a, b = simulate(exact), simulate(paper)
@@ -54,7 +56,7 @@ def test_paper_equals_exact_for_symmetric_layouts_of_3_to_6_wheels(n):
 
     angles = ",".join(f"{360.0 * i / n:g}" for i in range(n))
     over = (f"robot.wheel_angles_deg={angles}", "step.target=0.6,-0.4,2.0")
-    exact, paper = cfg("plant.model=exact", *over), cfg("plant.model=paper", *over)
+    exact, paper = cfg("plant.model=exact", *NO_RIM, *over), cfg("plant.model=paper", *over)
     np.testing.assert_allclose(damping_matrix(exact), damping_matrix(paper), atol=1e-12)
     q, qd, U = np.array([0.1, 0.2, 0.7]), np.array([0.3, -0.2, 1.1]), np.linspace(-3, 3, n)
     np.testing.assert_allclose(world_accel(exact, q, qd, U, "exact"),
@@ -75,7 +77,7 @@ def test_paper_differs_from_exact_on_the_asymmetric_robot():
     assert 2e-4 < d_small < 1e-2
     assert d_large > 1e-2
     # translational damping differs 1.43x between the body axes in the exact model
-    A = -damping_matrix(cfg("plant.model=exact"))
+    A = -damping_matrix(cfg("plant.model=exact", *NO_RIM))
     assert A[0, 0] / A[1, 1] == pytest.approx(1.766 / 1.234, rel=1e-3)
 
 
@@ -156,10 +158,14 @@ def _closed_loop_eigs(config, model: str) -> np.ndarray:
 
 
 def test_eq23_as_printed_is_unstable_where_the_exact_model_is_not():
-    """Gains for ω_n = 8 rad/s, ζ = 0.7 on the lumped per-axis model (physics notes)."""
+    """Gains for ω_n = 8 rad/s, ζ = 0.7 on the lumped per-axis model (physics notes),
+    with the wheels' inertia lumped in too (1.5 m_w per axis, 3 m_w L² in rotation)."""
+    from sim.traction import rim_mass
+
     base = cfg("plant.model=exact")
-    m, a, b, L, J = base.robot.mass, base.motor.alpha, base.motor.beta, base.robot.L, \
-        base.robot.inertia
+    a, b, L = base.motor.alpha, base.motor.beta, base.robot.L
+    mw = rim_mass(base)
+    m, J = base.robot.mass + 1.5 * mw, base.robot.inertia + 3 * mw * L**2
     wn, z = 8.0, 0.7
     kp, kd = m * wn**2 / (1.5 * a), (2 * z * wn * m - 1.5 * b) / (1.5 * a)
     kph, kdh = J * wn**2 / (3 * a * L), (2 * z * wn * J - 3 * b * L**2) / (3 * a * L)
