@@ -24,8 +24,7 @@ import numpy as np
 
 from sim import simulate
 from sim.identify import identify
-from sim.robotlog import make_log
-from tests.helpers import cfg
+from tests.helpers import cfg, step_log
 
 LOGS = 40
 DURATION = 1.5  # [s] of each log
@@ -44,7 +43,7 @@ def one_log(i: int):
                 f"motor.beta={beta}", f"plant.camera_latency={latency}", *NOISE,
                 f"plant.seed={i}", f"step.duration={DURATION}", target)
     r = simulate(truth)
-    return (alpha, beta, latency), make_log(r.t, r.measured, source=f"cover{i}.csv"), target
+    return (alpha, beta, latency), step_log(r, source=f"cover{i}.csv"), target
 
 
 def coverage(n: int = LOGS, verbose: bool = False) -> tuple[int, int, int]:

@@ -14,7 +14,7 @@ from sim.errors import ConfigError
 from sim.identify import identify
 from sim.library import PresetLibrary
 from sim.robotlog import make_log, to_csv
-from tests.helpers import cfg
+from tests.helpers import cfg, step_log
 
 NOISE = ("plant.camera_noise_pos=0.001", "plant.camera_noise_heading=0.01")
 
@@ -23,7 +23,7 @@ def _log(*more: str):
     truth = cfg("motor.alpha=1.2", "motor.beta=11.5", "plant.camera_latency=1", *NOISE,
                 "plant.seed=5", "step.duration=2", *more)
     r = simulate(truth)
-    return make_log(r.t, r.measured, source="robot.csv")
+    return step_log(r, source="robot.csv")
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +152,7 @@ def test_the_cli_fit_uses_the_logs_gains(tmp_path, capsys, good_log):
     gains = ("controller.position.kp=71", "controller.position.kd=6.05")
     r = simulate(cfg("plant.model=pymunk", "motor.alpha=1.2", "motor.beta=11.5", *NOISE,
                      "plant.seed=5", "step.duration=2", *gains))
-    log = make_log(r.t, r.measured)
+    log = step_log(r)
     path = tmp_path / "robot.csv"
     path.write_text(to_csv(log, [preset_header_line(controller_of(cfg(*gains)))[2:]]))
     code = main(["identify", str(path), "--set", NOISE[0], "--set", NOISE[1],

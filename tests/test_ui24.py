@@ -145,8 +145,13 @@ def test_the_best_cell_is_not_a_fragile_one(pmap):
     cells = best_cells(pmap)
     i, j = cells[0]
     assert pmap.meets[i, j] and not pmap.fragile[i, j]
-    kp, _ = pmap.cell(i, j)
-    assert kp < 400  # above Kp ≈ 250 one more frame of latency is unstable
+    kp, kd = pmap.cell(i, j)
+    from sim.linear import delay_margin_frames
+    from sim.tuning import loop_config
+
+    # the recommended gains survive one more frame of latency (analyze's own margin)
+    d = delay_margin_frames(with_gains(loop_config(Config(), "position"), "position", kp, kd))
+    assert d is None or d >= 1, (kp, kd, d)
     flags = [bool(pmap.fragile[c]) for c in cells if pmap.meets[c]]
     assert flags == sorted(flags)  # every sturdy meeting cell before any fragile one
     fi, fj = next(c for c in cells if pmap.fragile[c])

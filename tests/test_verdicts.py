@@ -18,8 +18,11 @@ from sim.robust import Box, make_vary, run_rows, worst_axis
 from sim.simulate import simulate, simulate_batch
 from sim.tuning import Specs, evaluate, worst_case
 
+#: The issue's command, on the robot it was seen on: the rolling plants then carried no
+#: wheel or rotor inertia (with it the θ wobble of this case decays below the floor).
 WOBBLE = ["plant.model=exact", "step.target=0.5,0.3,0", "controller.position.kp=17.5",
-          "controller.position.kd=1.05", "robot.mass=3.5", "plant.camera_latency=2"]
+          "controller.position.kd=1.05", "robot.mass=3.5", "plant.camera_latency=2",
+          "robot.wheel_inertia=0", "motor.rotor_inertia=0"]
 
 
 @pytest.fixture(scope="module")
