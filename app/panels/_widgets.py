@@ -40,14 +40,37 @@ COMMIT_JS = """
   let replaying = false;
   const isBox = (el) => el instanceof HTMLInputElement && el.type !== "hidden" &&
       el.closest(".mantine-NumberInput-root") !== null;
+  const shown = new Map();  // the box's text before the held-back typing began
+  const setText = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
   const commit = (el) => {
     if (!pending.has(el)) return;
     clearTimeout(pending.get(el));
     pending.delete(el);
+    const typed = el.value, before = shown.get(el);
+    shown.delete(el);
     replaying = true;
-    try { el.dispatchEvent(new Event("input", {bubbles: true})); }
-    finally { replaying = false; }
+    try {
+      if (before !== undefined && before !== typed) {
+        // The box's formatter (react-number-format) works out what an input event
+        // changed from the caret it saw at the last keydown or click. The keystrokes'
+        // input events were held back, so that caret is stale (the Enter that
+        // committed the last value, say) and the formatter kept its old text: a
+        // value typed after the server set the box came back as the old one, and
+        // nothing was sent. Replay the typing as one edit it can follow: the old
+        // text all selected, a key, then the typed text.
+        setText.call(el, before);
+        el.setSelectionRange(0, before.length);
+        el.dispatchEvent(new KeyboardEvent("keydown", {bubbles: true, key: "Unidentified"}));
+        setText.call(el, typed);
+        el.setSelectionRange(typed.length, typed.length);
+      }
+      el.dispatchEvent(new Event("input", {bubbles: true}));
+    } finally { replaying = false; }
   };
+  window.addEventListener("beforeinput", (e) => {
+    const el = e.target;
+    if (!replaying && isBox(el) && !pending.has(el)) shown.set(el, el.value);
+  }, true);
   window.addEventListener("input", (e) => {
     const el = e.target;
     if (replaying || !isBox(el)) return;
@@ -56,7 +79,7 @@ COMMIT_JS = """
     pending.set(el, setTimeout(() => commit(el), REST_MS));
   }, true);
   window.addEventListener("keydown", (e) => {
-    if (e.key === "Enter" && isBox(e.target)) commit(e.target);
+    if (!replaying && e.key === "Enter" && isBox(e.target)) commit(e.target);
   }, true);
   window.addEventListener("focusout", (e) => {
     if (!isBox(e.target)) return;

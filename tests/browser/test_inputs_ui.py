@@ -1,9 +1,7 @@
-"""Inputs that must never vanish (issue 24, item 7), in the browser: a value typed
-after Reset to preset counts.
-
-NOT FIXED YET: the test reproduces the bug (the box shows the preset's 4 again right
-after Enter, nothing is simulated) and is marked xfail(strict) until the cause is
-found; see the branch ui24 report."""
+"""Inputs that must never vanish (issue 24, items 7 and 8), in the browser: a value
+typed after Reset to preset counts (before the fix the box showed the preset's 4 again
+right after Enter and nothing was simulated: the box's formatter read the held-back
+typing against a stale caret, see :data:`app.panels._widgets.COMMIT_JS`)."""
 
 from __future__ import annotations
 
@@ -40,8 +38,6 @@ def _wait_box(pg, label: str, want: str, timeout: float = 15.0) -> str:
     return _box(pg, label).input_value()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24 item 7: a value typed again after Reset "
-                   "to preset is lost in the page; cause not found yet")
 def test_a_value_typed_after_reset_to_preset_counts(page):
     pg = page
     for label, typed, preset in (("Position Kd", "8.5", "4"), ("Mass", "3.5", "3")):
