@@ -176,6 +176,7 @@ class TuningSession:
         self.path = PathPanel(gui, self.changed, self.page)
         self.step = StepPanel(gui, self.changed, self.inputs)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
+        self.controller.reset.on_click(lambda _e: self._action("Reset to preset"))
         self.envelope = None  # sim.robust.RobustResult over the Uncertainty box, or None
         self.uncertainty = UncertaintyPanel(gui, lambda: self.envelopes.schedule(),
                                             self._config_now, self.page)
@@ -642,6 +643,7 @@ class TuningSession:
             for handle in self.tab_errors:
                 handle.content = error_banner(message)
             self.analysis.invalid(message)
+            self.robot.invalid(message)
 
     def _render(self, view: View, rerun_side: bool = True) -> None:
         with self.page():

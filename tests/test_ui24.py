@@ -422,3 +422,66 @@ def test_a_path_runs_for_its_whole_lap_unless_the_duration_is_set(capsys):
     assert json.loads(capsys.readouterr().out)["t"][-1] == pytest.approx(2.0)
     assert main(["track", "--path", "circle", "--period", "4"]) == 0
     assert "for 4 s (the whole lap; step.duration is 3 s)" in capsys.readouterr().out
+
+
+# --- item 13: a layout the robot cannot have shows no wheel loads ---------------------
+
+
+def test_an_invalid_layout_shows_no_wheel_loads(gui):
+    from dataclasses import replace
+
+    from app.panels._widgets import Inputs
+    from app.panels.robot import RobotPanel
+    from sim.errors import OmnitunerError
+    from sim.kinematics import check_layout
+
+    panel = RobotPanel(gui, lambda: None, Inputs(contextlib.nullcontext, lambda _m: None))
+    good = Config()
+    panel.show_floor(good)
+    assert "Wheel loads **" in panel.floor.content  # the loads of a usable layout
+    bad = replace(good.robot, wheel_angles_deg=(0.0, 0.0, -110.0))  # two on one spot
+    with pytest.raises(OmnitunerError) as exc:
+        check_layout(bad)
+    panel.invalid(str(exc.value))
+    text = panel.floor.content
+    assert "**" not in text and "singular" in text and "not computed" in text
+    panel.show_floor(good)  # a good layout again: its loads are back
+    assert "Wheel loads **" in panel.floor.content
+
+
+# --- item 13: the run-out axis has no negative tick ----------------------------------
+
+
+def test_the_runout_axis_starts_at_zero_and_holds_every_value():
+    from app.views.plots import RUNOUT_SCALES, runout_plot
+
+    lo, hi = RUNOUT_SCALES["y"]["range"]
+    assert lo == 0.0 and hi is None  # the top follows the data; no pad below 0
+    for rollers, gap in ((4, 2.0), (22, 2.0), (60, 0.0)):
+        p = runout_plot(replace_robot(rollers=rollers, half_gap_mm=gap))
+        values = np.concatenate([np.asarray(d, dtype=float) for d in p.data[1:]])
+        assert values.min() >= lo  # nothing drawn under the axis
+
+
+def replace_robot(**kw):
+    from dataclasses import replace
+
+    return replace(Config().robot, **kw)
+
+
+# --- item 13: Reset to preset is where a tuning starts -------------------------------
+
+
+def test_reset_to_preset_is_the_controller_folders_first_widget(gui):
+    from app.panels._widgets import Inputs
+    from app.panels.controller import ControllerPanel
+    from app.panels.step import StepPanel
+
+    inputs = Inputs(contextlib.nullcontext, lambda _m: None)
+    with gui.add_folder("probe"):
+        panel = ControllerPanel(gui, lambda: None, inputs)
+        step = StepPanel(gui, lambda: None, inputs)
+    assert panel.reset.label == "Reset to preset"
+    order = [h.order for h in (panel.reset, panel.kp)]
+    assert order[0] < order[1]  # above the gains
+    assert "Reset to preset" not in step.actions.options  # no longer in the Step folder

@@ -48,6 +48,11 @@ class ControllerPanel:
                                  name)
 
         with gui.add_folder("Controller"):
+            # first in the folder a tuning starts from (it sat in the Step folder, where
+            # nobody looked for it): every setting back to the Preset dropdown's preset
+            self.reset = gui.add_button("Reset to preset",
+                                        hint="every setting back to the preset the Presets "
+                                        "folder shows")
             self.kp = slider("Position Kp", "position.kp", 60.0, "V/m")
             self.kd = slider("Position Kd", "position.kd", 4.0, "V·s/m")
             self.limit = slider("Position limit", "position.limit", 10.0, "V")

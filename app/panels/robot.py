@@ -104,6 +104,17 @@ class RobotPanel:
                 f"allows (μ = {lim.mu:g}, body frame, m/s²): {per}; weakest {wa:.2f} at "
                 f"{wd:g}°, μg = {lim.mu * GRAVITY:.2f}.")
 
+    @staticmethod
+    def invalid_text(message: str) -> str:
+        """What the wheel-load line says while the settings are invalid."""
+        return f"Wheel loads: – (not computed: {message})"
+
+    def invalid(self, message: str) -> None:
+        """The settings are invalid (a layout the robot cannot have, say): the loads of
+        the last good layout would read as this one's, so the line says why there are
+        none instead."""
+        self.floor.content = self.invalid_text(message)
+
     def show_floor(self, config: Config) -> None:
         text = self.floor_text(config)
         if self.floor.content != text:

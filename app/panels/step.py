@@ -39,7 +39,8 @@ class StepPanel:
                                        "Target θ")
             self.duration = inputs.slider(gui, "Duration [s]", "step.duration", 3.0, "s",
                                           "Duration")
-            row = gui.add_button_group("Actions", ("Replay", "Reset to preset"))
+            # Reset to preset is the Controller folder's first button
+            row = gui.add_button_group("Actions", ("Replay",))
         self.actions = row
         self.handles = [self.x, self.y, self.theta, self.duration]
         inputs.watch(self.handles, on_change)

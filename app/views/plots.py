@@ -47,10 +47,13 @@ SECONDS = {"x": uplot.Scale(time=False)}
 #: Run-out below which its axis is linear [mm]; above, logarithmic (uPlot's asinh
 #: scale, which also takes the formula's 0). On a linear axis from the 7 mm of 4 rollers
 #: the flat floor beyond 24 rollers (0.0666 mm) and the formula falling under it looked
-#: alike, both at 0; here 0.01, 0.1, 1 and 10 mm are evenly spaced.
+#: alike, both at 0; here 0.01, 0.1, 1 and 10 mm are evenly spaced. The axis starts at
+#: 0 (no run-out is negative): left to itself uPlot padded it below, and its "-0.01"
+#: tick sat over the roller axis's "5".
 RUNOUT_LINEAR_MM = 0.01
 RUNOUT_SCALES = {"x": uplot.Scale(time=False),
-                 "y": uplot.Scale(auto=True, distr=4, asinh=RUNOUT_LINEAR_MM)}
+                 "y": uplot.Scale(auto=True, distr=4, asinh=RUNOUT_LINEAR_MM,
+                                  range=(0.0, None))}
 
 
 @dataclass(frozen=True)
