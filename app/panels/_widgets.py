@@ -62,8 +62,10 @@ COMMIT_JS = """
         el.setSelectionRange(0, before.length);
         el.dispatchEvent(new KeyboardEvent("keydown", {bubbles: true, key: "Unidentified"}));
         setText.call(el, typed);
-        el.setSelectionRange(typed.length, typed.length);
       }
+      // the typed text all selected: the formatter moves a caret (and with it the
+      // focus, back into a box being left) only when it is not
+      el.setSelectionRange(0, typed.length);
       el.dispatchEvent(new Event("input", {bubbles: true}));
     } finally { replaying = false; }
   };
@@ -80,6 +82,14 @@ COMMIT_JS = """
   }, true);
   window.addEventListener("keydown", (e) => {
     if (!replaying && e.key === "Enter" && isBox(e.target)) commit(e.target);
+  }, true);
+  // The formatter keeps the box it saw focused and, when a value arrives from
+  // elsewhere (the slider's arrow keys, the server), puts the caret there with
+  // focus(): the focus jumped from a slider to its box after one arrow press once the
+  // box had been typed into, since it never saw the box left (below). It is not told
+  // of focus either; the page's focus ring is CSS.
+  window.addEventListener("focusin", (e) => {
+    if (isBox(e.target)) e.stopImmediatePropagation();
   }, true);
   window.addEventListener("focusout", (e) => {
     if (!isBox(e.target)) return;

@@ -54,3 +54,40 @@ def test_a_value_typed_after_reset_to_preset_counts(page):
         assert float(_box(pg, label).input_value()) == float(typed)
         pg.get_by_role("button", name="Reset to preset").click()
         wait_metric_change(pg, "x.overshoot_pct", again)
+
+
+def _focused(pg) -> str:
+    """What has the focus: "slider", "box" or another tag."""
+    return pg.evaluate("""() => { const a = document.activeElement;
+        if (a.getAttribute('role') === 'slider') return 'slider';
+        if (a.closest('.mantine-NumberInput-root')) return 'box';
+        return a.tagName; }""")
+
+
+def test_a_slider_steps_once_per_arrow_press_after_its_box_was_typed_into(page):
+    """Issue 24 item 8: once the box had been typed into, one arrow press on the slider
+    moved the focus into the box and the next presses did nothing."""
+    pg = page
+    set_value(pg, "Position Kd", "5")  # the box typed into: the case that broke
+    before = metric(pg, "x.overshoot_pct")
+    thumb = row(pg, "Position Kd").get_by_role("slider").first
+    thumb.focus()
+    for n in (1, 2, 3):
+        pg.keyboard.press("ArrowRight")
+        want = f"{5 + 0.05 * n:g}"
+        assert _wait_box(pg, "Position Kd", want) == want, n
+        assert _focused(pg) == "slider", n
+    assert thumb.get_attribute("aria-valuenow") == "5.15"
+    # the server took the stepped value: the run changed
+    wait_metric_change(pg, "x.overshoot_pct", before, timeout=40)
+
+
+def test_leaving_a_typed_box_commits_it_and_lets_the_focus_go(page):
+    pg = page
+    before = metric(pg, "theta.overshoot_pct")
+    box = _box(pg, "Heading Kp")
+    box.fill("7")
+    box.press("Tab")  # on to the next widget, Heading Kd's slider
+    wait_metric_change(pg, "theta.overshoot_pct", before, timeout=40)
+    assert box.input_value() == "7"
+    assert _focused(pg) == "slider"  # the box did not take the focus back
