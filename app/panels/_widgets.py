@@ -29,8 +29,10 @@ TYPING_REST_MS = 1200
 
 #: Runs once in the page (viser's RunJavascriptMessage). Input events of number boxes
 #: are held back from React (so no per-keystroke value is sent) and replayed once on
-#: commit; leaving a box does not reach Mantine, whose blur handler would otherwise
-#: clamp an out-of-range value silently instead of letting the server refuse it.
+#: commit as one edit of the text shown before; entering and leaving a box do not reach
+#: React: Mantine's blur handler would clamp an out-of-range value silently instead of
+#: letting the server refuse it, and the box's formatter, told of focus, would pull the
+#: focus back into the box whenever its value changes from elsewhere.
 COMMIT_JS = """
 (() => {
   if (window.__otCommit) return;
