@@ -73,8 +73,10 @@ from .views.tables import (
 from .worker import LatestWins
 
 PLOT_ASPECT = 2.6
-#: Width of the docked panels [px] (the tabs on the right, the settings on the left).
-LEFT_PANEL_WIDTH, RIGHT_PANEL_WIDTH = 400, 620
+#: Width of the docked panels [px] (the tabs on the right, the settings on the left):
+#: a 1280 px wide window keeps a 3D view of 380 px (at 400 + 620 it had 260), room for
+#: viser's notifications (20em at the top left of the view) left of the tabs.
+LEFT_PANEL_WIDTH, RIGHT_PANEL_WIDTH = 360, 540
 #: Room around each chart [px] (top, right, bottom, left): the top y tick label is
 #: centred on the plot's top edge and would be cut off without it.
 PLOT_PADDING = (14, 10, 0, 4)
@@ -279,8 +281,6 @@ class TuningSession:
         gui.main_panel.dock_left()
         gui.main_panel.set_width(LEFT_PANEL_WIDTH)
         self.panel.dock_right()
-        # 1400 px wide windows leave the 3D view 380 px: room for viser's notifications
-        # (20em at the top left of the view), which at 690 covered this panel's edge
         self.panel.set_width(RIGHT_PANEL_WIDTH)
 
     @contextlib.contextmanager

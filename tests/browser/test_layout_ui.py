@@ -64,3 +64,25 @@ def test_the_presets_1_rad_heading_reads_57_3_degrees_everywhere(page):
     summary = page.locator("#ot-analysis[data-stable]")
     summary.wait_for(timeout=60_000)
     assert "Linearized at θ = 57.3°," in summary.inner_text()
+
+
+def test_the_3d_view_keeps_its_room_at_1280_px(browser, server):
+    """Issue 24 item 13: at 1280 x 800 the two docked panels left the 3D view 260 px
+    (400 + 620 px of panels)."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        pg = context.new_page()
+        pg.goto(server.url)
+        wait_ready(pg, timeout=180_000)
+        pg.locator("#ot-limit").wait_for()
+        edges = pg.evaluate(_EDGES)
+        left = pg.evaluate("() => document.querySelector('[data-dock-edge=\"left\"]')"
+                           ".getBoundingClientRect().right")
+        shot(pg, "layout-1280")
+    finally:
+        context.close()
+    # the view between the panels: 376 px now (each panel's edge takes a few px)
+    assert edges["panelLeft"] - left >= 360, (left, edges)
+    assert edges["notesRight"] <= edges["panelLeft"], edges
+    for sel, inset in edges["blocks"].items():
+        assert inset >= 6, (sel, edges)
