@@ -53,7 +53,6 @@ from .panels.tune import TuneHooks, TunePanel
 from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
 from .views.figures import xy_image
 from .views.plots import (
-    RUNOUT_SCALES,
     SECONDS,
     axis_plot,
     runout_plot,
@@ -247,7 +246,8 @@ class TuningSession:
             p = runout_plot(first.config.robot)
             self.runout_plot = gui.add_uplot(p.data, p.series,
                                              title="Run-out against roller count [mm]",
-                                             scales=RUNOUT_SCALES, aspect=PLOT_ASPECT,
+                                             scales=p.scales, axes=p.axes,
+                                             aspect=PLOT_ASPECT,
                                              padding=PLOT_PADDING)
             self.runout_note = gui.add_markdown(runout_text(first.config))
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):
@@ -712,6 +712,10 @@ def _update_plot(handle, plot) -> None:
         handle.series = plot.series
     if tuple(handle.bands or ()) != tuple(plot.bands):
         handle.bands = plot.bands or None
+    if plot.scales is not None and handle.scales != plot.scales:
+        handle.scales = plot.scales
+    if plot.axes is not None and tuple(handle.axes or ()) != tuple(plot.axes):
+        handle.axes = plot.axes
     if not _same_data(handle.data, plot.data):
         handle.data = plot.data
 

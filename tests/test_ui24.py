@@ -453,14 +453,17 @@ def test_an_invalid_layout_shows_no_wheel_loads(gui):
 
 
 def test_the_runout_axis_starts_at_zero_and_holds_every_value():
-    from app.views.plots import RUNOUT_SCALES, runout_plot
+    from app.views.plots import runout_plot
 
-    lo, hi = RUNOUT_SCALES["y"]["range"]
-    assert lo == 0.0 and hi is None  # the top follows the data; no pad below 0
-    for rollers, gap in ((4, 2.0), (22, 2.0), (60, 0.0)):
-        p = runout_plot(replace_robot(rollers=rollers, half_gap_mm=gap))
+    for radius, rollers, gap in ((30.0, 22, 2.0), (30.0, 4, 0.0), (100.0, 60, 0.5)):
+        p = runout_plot(replace_robot(wheel_radius_mm=radius, rollers=rollers,
+                                      half_gap_mm=gap))
+        lo, hi = p.scales["y"]["range"]
+        assert lo == 0.0  # no pad below 0, where uPlot drew its "-0.01" tick
         values = np.concatenate([np.asarray(d, dtype=float) for d in p.data[1:]])
-        assert values.min() >= lo  # nothing drawn under the axis
+        assert values.min() >= lo and values.max() <= hi < 10 * values.max()
+        ticks = p.axes[1]["splits"]  # the y ticks: 0, then powers of ten to the top
+        assert ticks[0] == 0.0 and min(ticks) == 0.0 and ticks[-1] == hi
 
 
 def replace_robot(**kw):

@@ -47,13 +47,36 @@ SECONDS = {"x": uplot.Scale(time=False)}
 #: Run-out below which its axis is linear [mm]; above, logarithmic (uPlot's asinh
 #: scale, which also takes the formula's 0). On a linear axis from the 7 mm of 4 rollers
 #: the flat floor beyond 24 rollers (0.0666 mm) and the formula falling under it looked
-#: alike, both at 0; here 0.01, 0.1, 1 and 10 mm are evenly spaced. The axis starts at
-#: 0 (no run-out is negative): left to itself uPlot padded it below, and its "-0.01"
-#: tick sat over the roller axis's "5".
+#: alike, both at 0; here 0.01, 0.1, 1 and 10 mm are evenly spaced. Each plot holds
+#: its own y range (:func:`runout_scales`), from 0 (no run-out is negative): left to
+#: itself uPlot padded the axis below 0, and its "-0.01" tick sat over the roller
+#: axis's "5" (a half-open range (0, None) does not reach uPlot through viser).
 RUNOUT_LINEAR_MM = 0.01
 RUNOUT_SCALES = {"x": uplot.Scale(time=False),
-                 "y": uplot.Scale(auto=True, distr=4, asinh=RUNOUT_LINEAR_MM,
-                                  range=(0.0, None))}
+                 "y": uplot.Scale(auto=True, distr=4, asinh=RUNOUT_LINEAR_MM)}
+
+
+def runout_scales(top: float) -> dict:
+    """The run-out plot's scales: y from 0 to the power of ten at or above ``top`` [mm]
+    (where the asinh axis puts a tick)."""
+    end = runout_top(top)
+    return {"x": RUNOUT_SCALES["x"],
+            "y": uplot.Scale(auto=False, distr=4, asinh=RUNOUT_LINEAR_MM, range=(0.0, end))}
+
+
+def runout_top(top: float) -> float:
+    """The power of ten at or above ``top`` [mm]."""
+    return float(10.0 ** math.ceil(math.log10(max(top, RUNOUT_LINEAR_MM)) - 1e-9))
+
+
+def runout_axes(top: float) -> tuple:
+    """The run-out plot's axes: y ticks at 0 and the powers of ten from
+    :data:`RUNOUT_LINEAR_MM` to :func:`runout_top` (uPlot's own asinh ticks put a
+    "-0.01" under the 0 even on a range from 0)."""
+    end = runout_top(top)
+    k = round(math.log10(end / RUNOUT_LINEAR_MM))
+    ticks = (0.0, *(RUNOUT_LINEAR_MM * 10.0**i for i in range(k + 1)))
+    return (uplot.Axis(), uplot.Axis(splits=tuple(float(f"{t:.6g}") for t in ticks)))
 
 
 @dataclass(frozen=True)
@@ -61,6 +84,8 @@ class PlotData:
     data: tuple[np.ndarray, ...]
     series: tuple[uplot.Series, ...]
     bands: tuple[uplot.Band, ...] = ()
+    scales: dict | None = None  # where a plot's axes follow its data (the run-out's)
+    axes: tuple | None = None
 
 
 def _resample(ref: SimResult, t: np.ndarray, column: np.ndarray) -> np.ndarray:
@@ -262,7 +287,10 @@ def runout_plot(robot: RobotConfig) -> PlotData:
                      points=uplot.Series_Points(show=True, size=9, fill="#ffffff",
                                                 stroke="#ff7f0e", width=2, filter=paper)),
     )
-    return PlotData((n, values, runout_formula_table(robot, n), values, values), series)
+    formula = runout_formula_table(robot, n)
+    top = float(max(np.max(values), np.max(formula)))
+    return PlotData((n, values, formula, values, values), series,
+                    scales=runout_scales(top), axes=runout_axes(top))
 
 
 #: uPlot scales of the Bode plots: ω on a log axis (distr 3), not clock time.

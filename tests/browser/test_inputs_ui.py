@@ -91,3 +91,15 @@ def test_leaving_a_typed_box_commits_it_and_lets_the_focus_go(page):
     wait_metric_change(pg, "theta.overshoot_pct", before, timeout=40)
     assert box.input_value() == "7"
     assert _focused(pg) == "slider"  # the box did not take the focus back
+
+
+def test_an_invalid_layout_shows_no_wheel_loads(page):
+    """Issue 24 item 13: the Robot folder showed the last good layout's wheel loads
+    while the layout on the page was singular."""
+    pg = page
+    set_value(pg, "Wheel 2 angle", "0")  # two wheels on one spot: singular
+    note = pg.get_by_text("Wheel loads").first
+    pg.get_by_text("not computed").first.wait_for(timeout=60_000)
+    assert "singular" in note.inner_text() and "N (at rest)" not in note.inner_text()
+    set_value(pg, "Wheel 2 angle", "110")
+    pg.get_by_text("(at rest)").first.wait_for(timeout=60_000)
