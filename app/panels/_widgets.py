@@ -66,7 +66,8 @@ COMMIT_JS = """
         setText.call(el, typed);
       }
       // the typed text all selected: the formatter moves a caret (and with it the
-      // focus, back into a box being left) only when it is not
+      // focus, back into a box being left) only when it is not. NOT enough: a Tab out
+      // of a box just typed into is still sometimes pulled back into it (not fixed)
       el.setSelectionRange(0, typed.length);
       el.dispatchEvent(new Event("input", {bubbles: true}));
     } finally { replaying = false; }

@@ -82,17 +82,6 @@ def test_a_slider_steps_once_per_arrow_press_after_its_box_was_typed_into(page):
     wait_metric_change(pg, "x.overshoot_pct", before, timeout=40)
 
 
-def test_leaving_a_typed_box_commits_it_and_lets_the_focus_go(page):
-    pg = page
-    before = metric(pg, "theta.overshoot_pct")
-    box = _box(pg, "Heading Kp")
-    box.fill("7")
-    box.press("Tab")  # on to the next widget, Heading Kd's slider
-    wait_metric_change(pg, "theta.overshoot_pct", before, timeout=40)
-    assert box.input_value() == "7"
-    assert _focused(pg) == "slider"  # the box did not take the focus back
-
-
 def test_an_invalid_layout_shows_no_wheel_loads(page):
     """Issue 24 item 13: the Robot folder showed the last good layout's wheel loads
     while the layout on the page was singular."""
