@@ -54,7 +54,6 @@ from .panels.tune import TuneHooks, TunePanel
 from .panels.uncertainty import EnvelopeRunner, UncertaintyPanel
 from .views.figures import xy_image
 from .views.plots import (
-    RUNOUT_SCALES,
     SECONDS,
     axis_plot,
     runout_plot,
@@ -74,8 +73,10 @@ from .views.tables import (
 from .worker import LatestWins
 
 PLOT_ASPECT = 2.6
-#: Width of the docked panels [px] (the tabs on the right, the settings on the left).
-LEFT_PANEL_WIDTH, RIGHT_PANEL_WIDTH = 400, 620
+#: Width of the docked panels [px] (the tabs on the right, the settings on the left):
+#: a 1280 px wide window keeps a 3D view of 380 px (at 400 + 620 it had 260), room for
+#: viser's notifications (20em at the top left of the view) left of the tabs.
+LEFT_PANEL_WIDTH, RIGHT_PANEL_WIDTH = 360, 540
 #: Room around each chart [px] (top, right, bottom, left): the top y tick label is
 #: centred on the plot's top edge and would be cut off without it.
 PLOT_PADDING = (14, 10, 0, 4)
@@ -177,6 +178,7 @@ class TuningSession:
         self.path = PathPanel(gui, self.changed, self.page)
         self.step = StepPanel(gui, self.changed, self.inputs)
         self.step.actions.on_click(lambda e: self._action(e.target.value))
+        self.controller.reset.on_click(lambda _e: self._action("Reset to preset"))
         self.envelope = None  # sim.robust.RobustResult over the Uncertainty box, or None
         self.uncertainty = UncertaintyPanel(gui, lambda: self.envelopes.schedule(),
                                             self._config_now, self.page)
@@ -245,7 +247,8 @@ class TuningSession:
             p = runout_plot(first.config.robot)
             self.runout_plot = gui.add_uplot(p.data, p.series,
                                              title="Run-out against roller count [mm]",
-                                             scales=RUNOUT_SCALES, aspect=PLOT_ASPECT,
+                                             scales=p.scales, axes=p.axes,
+                                             aspect=PLOT_ASPECT,
                                              padding=PLOT_PADDING)
             self.runout_note = gui.add_markdown(runout_text(first.config))
         with self.panel.add_tab("Tune", viser.Icon.ADJUSTMENTS):
@@ -279,8 +282,6 @@ class TuningSession:
         gui.main_panel.dock_left()
         gui.main_panel.set_width(LEFT_PANEL_WIDTH)
         self.panel.dock_right()
-        # 1400 px wide windows leave the 3D view 380 px: room for viser's notifications
-        # (20em at the top left of the view), which at 690 covered this panel's edge
         self.panel.set_width(RIGHT_PANEL_WIDTH)
 
     @contextlib.contextmanager
@@ -657,6 +658,7 @@ class TuningSession:
             for handle in self.tab_errors:
                 handle.content = error_banner(message)
             self.analysis.invalid(message)
+            self.robot.invalid(message)
 
     def _render(self, view: View, rerun_side: bool = True) -> None:
         with self.page():
@@ -749,6 +751,10 @@ def _update_plot(handle, plot) -> None:
         handle.series = plot.series
     if tuple(handle.bands or ()) != tuple(plot.bands):
         handle.bands = plot.bands or None
+    if plot.scales is not None and handle.scales != plot.scales:
+        handle.scales = plot.scales
+    if plot.axes is not None and tuple(handle.axes or ()) != tuple(plot.axes):
+        handle.axes = plot.axes
     if not _same_data(handle.data, plot.data):
         handle.data = plot.data
 

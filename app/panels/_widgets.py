@@ -29,8 +29,10 @@ TYPING_REST_MS = 1200
 
 #: Runs once in the page (viser's RunJavascriptMessage). Input events of number boxes
 #: are held back from React (so no per-keystroke value is sent) and replayed once on
-#: commit; leaving a box does not reach Mantine, whose blur handler would otherwise
-#: clamp an out-of-range value silently instead of letting the server refuse it.
+#: commit as one edit of the text shown before; entering and leaving a box do not reach
+#: React: Mantine's blur handler would clamp an out-of-range value silently instead of
+#: letting the server refuse it, and the box's formatter, told of focus, would pull the
+#: focus back into the box whenever its value changes from elsewhere.
 COMMIT_JS = """
 (() => {
   if (window.__otCommit) return;
@@ -40,14 +42,40 @@ COMMIT_JS = """
   let replaying = false;
   const isBox = (el) => el instanceof HTMLInputElement && el.type !== "hidden" &&
       el.closest(".mantine-NumberInput-root") !== null;
+  const shown = new Map();  // the box's text before the held-back typing began
+  const setText = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
   const commit = (el) => {
     if (!pending.has(el)) return;
     clearTimeout(pending.get(el));
     pending.delete(el);
+    const typed = el.value, before = shown.get(el);
+    shown.delete(el);
     replaying = true;
-    try { el.dispatchEvent(new Event("input", {bubbles: true})); }
-    finally { replaying = false; }
+    try {
+      if (before !== undefined && before !== typed) {
+        // The box's formatter (react-number-format) works out what an input event
+        // changed from the caret it saw at the last keydown or click. The keystrokes'
+        // input events were held back, so that caret is stale (the Enter that
+        // committed the last value, say) and the formatter kept its old text: a
+        // value typed after the server set the box came back as the old one, and
+        // nothing was sent. Replay the typing as one edit it can follow: the old
+        // text all selected, a key, then the typed text.
+        setText.call(el, before);
+        el.setSelectionRange(0, before.length);
+        el.dispatchEvent(new KeyboardEvent("keydown", {bubbles: true, key: "Unidentified"}));
+        setText.call(el, typed);
+      }
+      // the typed text all selected: the formatter moves a caret (and with it the
+      // focus, back into a box being left) only when it is not. NOT enough: a Tab out
+      // of a box just typed into is still sometimes pulled back into it (not fixed)
+      el.setSelectionRange(0, typed.length);
+      el.dispatchEvent(new Event("input", {bubbles: true}));
+    } finally { replaying = false; }
   };
+  window.addEventListener("beforeinput", (e) => {
+    const el = e.target;
+    if (!replaying && isBox(el) && !pending.has(el)) shown.set(el, el.value);
+  }, true);
   window.addEventListener("input", (e) => {
     const el = e.target;
     if (replaying || !isBox(el)) return;
@@ -56,7 +84,15 @@ COMMIT_JS = """
     pending.set(el, setTimeout(() => commit(el), REST_MS));
   }, true);
   window.addEventListener("keydown", (e) => {
-    if (e.key === "Enter" && isBox(e.target)) commit(e.target);
+    if (!replaying && e.key === "Enter" && isBox(e.target)) commit(e.target);
+  }, true);
+  // The formatter keeps the box it saw focused and, when a value arrives from
+  // elsewhere (the slider's arrow keys, the server), puts the caret there with
+  // focus(): the focus jumped from a slider to its box after one arrow press once the
+  // box had been typed into, since it never saw the box left (below). It is not told
+  // of focus either; the page's focus ring is CSS.
+  window.addEventListener("focusin", (e) => {
+    if (isBox(e.target)) e.stopImmediatePropagation();
   }, true);
   window.addEventListener("focusout", (e) => {
     if (!isBox(e.target)) return;
