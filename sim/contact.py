@@ -48,7 +48,7 @@ import numpy as np
 from .config import Config
 from .errors import ConfigError
 from .kinematics import drive_directions
-from .traction import GRAVITY, TractionTrace
+from .traction import GRAVITY, TractionTrace, frozen_column, trace_fields
 
 
 @dataclass(frozen=True)
@@ -470,18 +470,10 @@ class ContactPlant:
                 self.tip = (self.t, int(np.argmin(row[3])))
 
     def trace(self) -> ContactTrace:
-        def arr(j, dtype=float):
-            a = np.array([r[j] for r in self.rows], dtype=dtype)
-            a.setflags(write=False)
-            return a
-
-        st = np.array(self.slip_time)
-        st.setflags(write=False)
-        tip_t, tip_i = self.tip if self.tip is not None else (None, None)
-        return ContactTrace(wheel_speed=arr(0), contact_speed=arr(1), force=arr(2),
-                            load=arr(3), slip=arr(4, bool), slip_time=st, tip_time=tip_t,
-                            tip_wheel=tip_i, hub_height=arr(5), touching=arr(6, bool),
-                            wheel_angle=arr(7))
+        return ContactTrace(**trace_fields(self.rows, self.slip_time, self.tip),
+                            hub_height=frozen_column(self.rows, 5),
+                            touching=frozen_column(self.rows, 6, bool),
+                            wheel_angle=frozen_column(self.rows, 7))
 
 
 @dataclass(frozen=True)

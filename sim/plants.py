@@ -32,7 +32,7 @@ from ._backend import SCALAR, Backend
 from .config import Config
 from .kinematics import drive_directions, p_hat, symmetric_damping
 from .runout import hub_height
-from .traction import ROLL, Contacts, TractionTrace, rim_mass
+from .traction import ROLL, Contacts, TractionTrace, rim_mass, trace_fields
 
 #: Largest h·|rate| per RK4 step: keeps the step error far below a micrometre.
 RK4_STEP_BOUND = 0.2
@@ -233,17 +233,7 @@ class _WheelBook:
 
     def trace(self) -> TractionTrace:
         """The recorded samples; row k's slip flag covers [t_k, t_k+1)."""
-        def arr(j, dtype=float):
-            a = np.array([r[j] for r in self.rows], dtype=dtype)
-            a.setflags(write=False)
-            return a
-
-        st = np.array(self.slip_time)
-        st.setflags(write=False)
-        tip_t, tip_i = self.tip if self.tip is not None else (None, None)
-        return TractionTrace(wheel_speed=arr(0), contact_speed=arr(1), force=arr(2),
-                             load=arr(3), slip=arr(4, bool), slip_time=st,
-                             tip_time=tip_t, tip_wheel=tip_i)
+        return TractionTrace(**trace_fields(self.rows, self.slip_time, self.tip))
 
     def _period_start(self, U) -> tuple:
         out = self.record(U)
@@ -806,3 +796,4 @@ def make_plant(config: Config):
     if config.plant.traction:
         return TractionPlant(config)
     return ModelPlant(config)
+

@@ -372,3 +372,22 @@ class TractionTrace:
             "force": clean(self.force),
             "load": clean(self.load),
         }
+
+def frozen_column(rows, j: int, dtype=float) -> np.ndarray:
+    """Column ``j`` of recorded rows as a read-only array."""
+    a = np.array([r[j] for r in rows], dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+def trace_fields(rows, slip_time, tip) -> dict:
+    """The :class:`TractionTrace` fields of a wheel plant's recorded rows (wheel speed,
+    contact speed, force, load, slip flag first), its slip times and its tip (time,
+    wheel) or None; every array read-only."""
+    st = np.array(slip_time)
+    st.setflags(write=False)
+    tip_t, tip_i = tip if tip is not None else (None, None)
+    return dict(wheel_speed=frozen_column(rows, 0), contact_speed=frozen_column(rows, 1),
+                force=frozen_column(rows, 2), load=frozen_column(rows, 3),
+                slip=frozen_column(rows, 4, bool), slip_time=st, tip_time=tip_t,
+                tip_wheel=tip_i)

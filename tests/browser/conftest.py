@@ -56,24 +56,24 @@ def browser():
         yield b
 
 
-@pytest.fixture
-def page(browser, server):
+def _open_page(browser, server):
+    """A new browser context and its page on the server, ready; closed after use."""
     context = browser.new_context(viewport={"width": 1600, "height": 1000})
     pg = context.new_page()
     pg.goto(server.url)
     wait_ready(pg)
     yield pg
     context.close()
+
+
+@pytest.fixture
+def page(browser, server):
+    yield from _open_page(browser, server)
 
 
 @pytest.fixture(scope="module")
 def _module_page(browser, server):
-    context = browser.new_context(viewport={"width": 1600, "height": 1000})
-    pg = context.new_page()
-    pg.goto(server.url)
-    wait_ready(pg)
-    yield pg
-    context.close()
+    yield from _open_page(browser, server)
 
 
 @pytest.fixture
