@@ -72,9 +72,10 @@ def test_world_frame_position_loop_is_rotated_into_the_body():
     np.testing.assert_allclose(u, D @ np.array([0.0, -3.0]), atol=1e-9)
 
 
-def _coupling(mapping: str, target: str, preset: str = "robopersia-2005") -> tuple[float, float]:
+def _coupling(mapping: str, target: str, preset: str = "robopersia-2005",
+              *more: str) -> tuple[float, float]:
     r = simulate(cfg("plant.model=exact", f"step.target={target}",
-                     f"controller.mapping={mapping}", preset=preset))
+                     f"controller.mapping={mapping}", *more, preset=preset))
     cross = [m.coupling for m in r.metrics.values() if m.status == "no step"]
     assert len(cross) == 2
     return cross[0], cross[1]
@@ -98,13 +99,20 @@ def test_decoupled_mapping_removes_the_coupling_of_the_voltages():
 
 
 def test_y_steps_couple_into_theta_through_the_back_emf_unless_compensated():
-    """Decoupling the voltages alone leaves the damping torque -0.316 β L v_y."""
-    x_proj, th_proj = _coupling("projection", "0,0.3,0")
-    _, th_dec = _coupling("decoupled", "0,0.3,0")
-    x_comp, th_comp = _coupling("compensated", "0,0.3,0")
-    assert th_proj > 0.05 and x_proj > 5e-4  # degrees of heading, millimetres of x
-    assert th_dec > 0.5 * th_proj
-    assert th_comp < th_proj / 8 and x_comp < x_proj / 8
+    """Decoupling the voltages alone leaves the damping torque -0.316 β L v_y. The
+    compensation cancels that damping term; the wheels' reflected inertia adds a y-θ
+    mass coupling (m_w P̂ᵀP̂ is not diagonal on this robot) that it does not, so the
+    back-EMF claim is checked on the robot without wheel inertia, and with it the
+    compensation still removes most of the coupling."""
+    no_rim = ("robot.wheel_inertia=0", "motor.rotor_inertia=0")
+    for more, factor in ((no_rim, 8), ((), 4)):
+        x_proj, th_proj = _coupling("projection", "0,0.3,0", "robopersia-2005", *more)
+        _, th_dec = _coupling("decoupled", "0,0.3,0", "robopersia-2005", *more)
+        x_comp, th_comp = _coupling("compensated", "0,0.3,0", "robopersia-2005", *more)
+        assert th_proj > 0.05 and x_proj > 5e-4  # degrees of heading, millimetres of x
+        assert th_dec > 0.5 * th_proj
+        assert th_comp < th_proj / factor and x_comp < x_proj / factor, (more, th_comp,
+                                                                          th_proj)
     # the symmetric robot has no coupling under any mapping
     for mapping in ("projection", "decoupled", "compensated"):
         assert max(_coupling(mapping, "0,0.3,0", "symmetric-120")) < 1e-9

@@ -296,7 +296,7 @@ def test_robust_json_contract_and_determinism(capsys):
     code, out, _ = run(capsys, *argv)
     assert code == 0
     doc = json.loads(out)
-    assert list(doc) == ["samples", "envelope", "worst"]
+    assert list(doc) == ["samples", "envelope", "worst", "plant"]
     assert len(doc["samples"]) == 4 + 5
     s0 = doc["samples"][0]
     assert list(s0) == ["values", "metrics", "stable"]

@@ -59,12 +59,9 @@ def fit_note(log_source: str, result, keys: tuple[str, ...]) -> str:
 
 
 def _checked_log(args: argparse.Namespace, config):
-    """The log, after ``--save-preset``'s name is checked (a bad one is refused before
-    the fit, not after it); a bag is read in a bounded process (sim.bagguard)."""
+    """The log; a bag is read in a bounded process (sim.bagguard)."""
     from sim.bagguard import load_log
 
-    if args.save_preset:
-        common.library(args).path(args.save_preset)
     return load_log(args.log, config.controller.rate_hz, opts=log_options(args))
 
 
@@ -120,6 +117,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     config = common.batch_config_from(args, "identify")
     keys = parse_fit(args.fit)
+    if args.save_preset:  # a bad name is refused before the log is read, not after the fit
+        common.library(args).path(args.save_preset)
     try:
         holdout = check_holdout(float(args.holdout))
     except ValueError:
