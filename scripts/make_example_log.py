@@ -29,10 +29,6 @@ from sim.robotlog import make_log, preset_header_line, to_csv  # noqa: E402
 HIDDEN = ("plant.model=pymunk", "motor.alpha=1.2", "motor.beta=11.5",
           "plant.camera_latency=2", "plant.camera_noise_pos=0.001",
           "plant.camera_noise_heading=0.01", "plant.seed=7")
-#: The robot of static/example-log.csv has no wheel or rotor inertia: the log was made
-#: when the rolling plants did not carry it (with zero inertia they compute exactly what
-#: they did then). The slipping log's traction plant carried it already.
-NO_RIM = ("motor.rotor_inertia=0", "robot.wheel_inertia=0")
 #: ... and the floor of the slipping log.
 SLIPPERY = ("plant.traction=on", "plant.friction_mu=0.4")
 
@@ -63,7 +59,7 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "static" / "example-log.csv"))
     ap.add_argument("--slip-out", default=str(ROOT / "static" / "example-log-slip.csv"))
     args = ap.parse_args()
-    write(args.out, HIDDEN + NO_RIM)
+    write(args.out, HIDDEN)
     write(args.slip_out, HIDDEN + SLIPPERY)
     return 0
 

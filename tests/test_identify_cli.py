@@ -18,9 +18,6 @@ from tests.helpers import cfg
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "static" / "example-log.csv"
-#: The example log's robot has no wheel or rotor inertia (it was made before the rolling
-#: plants carried it; scripts/make_example_log.py), which a fit must be told, as README does.
-NO_RIM = ("--set", "robot.wheel_inertia=0", "--set", "motor.rotor_inertia=0")
 
 
 def run(capsys, *argv):
@@ -36,7 +33,7 @@ def example_json():
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert main(["identify", str(EXAMPLE), *NO_RIM, "--json"]) == 0
+        assert main(["identify", str(EXAMPLE), "--json"]) == 0
     return json.loads(buf.getvalue())
 
 
@@ -64,7 +61,7 @@ def test_json_has_the_issue_keys(example_json):
 
 
 def test_save_preset_stores_the_fitted_values_and_a_note(tmp_path, capsys):
-    code, out, err = run(capsys, "identify", EXAMPLE, *NO_RIM, "--presets", tmp_path,
+    code, out, err = run(capsys, "identify", EXAMPLE, "--presets", tmp_path,
                          "--save-preset", "our-robot", "--json")
     assert code == 0
     doc = json.loads(out)
@@ -76,7 +73,7 @@ def test_save_preset_stores_the_fitted_values_and_a_note(tmp_path, capsys):
     assert c.controller == cfg().controller  # the gains are the preset's
     assert "example-log.csv" in saved["note"] and "rms" in saved["note"]
     # the saved preset reproduces the log: identify against it moves nothing
-    code, out, _ = run(capsys, "identify", EXAMPLE, *NO_RIM, "--presets", tmp_path, "--preset",
+    code, out, _ = run(capsys, "identify", EXAMPLE, "--presets", tmp_path, "--preset",
                        "our-robot", "--json")
     again = json.loads(out)
     assert again["fitted"]["motor.alpha"]["value"] == pytest.approx(c.motor.alpha, rel=1e-4)
@@ -85,7 +82,7 @@ def test_save_preset_stores_the_fitted_values_and_a_note(tmp_path, capsys):
 
 
 def test_plain_output_is_a_short_table(capsys, example_json):
-    code, out, _ = run(capsys, "identify", EXAMPLE, *NO_RIM)
+    code, out, _ = run(capsys, "identify", EXAMPLE)
     assert code == 0
     a = example_json["fitted"]["motor.alpha"]
     m = re.search(r"motor.alpha \[N/V\]\s+1.454 ->\s+([\d.]+)\s+± ([\d.]+)", out)
@@ -97,7 +94,7 @@ def test_plain_output_is_a_short_table(capsys, example_json):
 
 
 def test_not_identifiable_in_the_cli(capsys):
-    code, out, _ = run(capsys, "identify", EXAMPLE, *NO_RIM, "--fit",
+    code, out, _ = run(capsys, "identify", EXAMPLE, "--fit",
                        "motor.alpha,robot.mass,robot.inertia,plant.camera_latency", "--json")
     doc = json.loads(out)
     assert code == 0 and doc["identifiable"] is False

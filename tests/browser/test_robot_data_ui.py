@@ -6,13 +6,15 @@ from pathlib import Path
 
 import pytest
 
+from app.panels.robot_data import ACCEPT
+
 from .conftest import shot
 from .ui import metric, row, set_value, wait_metric_change
 
 pytestmark = pytest.mark.browser
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "static" / "example-log.csv"
-LOG_INPUT = 'input[type=file][accept=".csv,.zip,text/csv,application/zip"]'
+LOG_INPUT = f'input[type=file][accept="{ACCEPT}"]'
 
 
 def open_robot_data(page) -> None:
