@@ -69,7 +69,7 @@ def test_automatic_tuning_then_accept(page):
     page.get_by_role("button", name="Run automatic tuning").click()
     page.get_by_text(re.compile(r"Specs met after \d+ trials")).wait_for(timeout=60_000)
     assert page.locator("#ot-trials tbody tr").count() > 5
-    expected = tune(load_preset("robopersia-2005"), Specs(0.4, 10.0), "position")
+    expected = tune(load_preset("robopersia-2005"), Specs(), "position")  # the page's defaults
     kp, kd = expected.gains["position"]
     old = metric(page, "x.overshoot_pct")
     page.get_by_role("button", name="Accept").click()
