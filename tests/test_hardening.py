@@ -26,6 +26,7 @@ from viser import _messages as m
 
 from app import gate as gate_mod
 from app.gate import _Budget, canonical_path, session_credential
+from app.panels.robot_data import UPLOAD_LABEL
 from sim.errors import BudgetError, PresetError
 from sim.library import check_name
 from sim.runout import runout_floor
@@ -324,7 +325,7 @@ def test_sigterm_ends_a_server_whose_interpreter_is_stuck_within_5_s(tmp_path):
 
 
 # -- item 6 and 11: each upload's limit and message belong to its panel -----------------
-LOG_BUTTON = "Upload log (.csv or zipped rosbag2)"
+LOG_BUTTON = UPLOAD_LABEL
 PRESET_BUTTON = "Upload preset (.json)"
 
 

@@ -41,6 +41,8 @@ MAX_UPLOAD_BYTES = 20 * 1024 * 1024
 NO_VOLTAGES = "(none: closed loop)"
 #: What the upload's file chooser offers (the page's input ``accept`` attribute).
 ACCEPT = ".csv,.zip,.bag,text/csv,application/zip"
+#: The upload button's label: the kinds of log it reads.
+UPLOAD_LABEL = "Upload log (.csv, .bag or zipped rosbag2)"
 LABELS = {"motor.alpha": "α", "motor.beta": "β", "robot.mass": "mass m",
           "robot.inertia": "inertia J", "plant.camera_latency": "camera latency",
           "plant.friction_mu": "friction μ"}
@@ -80,10 +82,11 @@ class RobotDataPanel:
         self._reading = False
         with gui.add_folder("Robot data", expand_by_default=False):
             self.upload = gui.add_upload_button(
-                "Upload log (.csv or zipped rosbag2)", icon=viser.Icon.UPLOAD,
+                UPLOAD_LABEL, icon=viser.Icon.UPLOAD,
                 mime_type=ACCEPT,
                 hint=f"CSV: t, x, y, theta [, u1..uN] [, target_x, target_y, target_theta]; "
-                f"or a zip of a rosbag2 folder (at most {MAX_UPLOAD_BYTES // 2**20} MB)")
+                f"or a ROS 1 .bag, or a zip of a rosbag2 folder (at most "
+                f"{MAX_UPLOAD_BYTES // 2**20} MB)")
             self.topic = gui.add_dropdown("Pose topic", ("-",), visible=False)
             self.voltage_topic = gui.add_dropdown("Voltage topic", (NO_VOLTAGES,),
                                                   visible=False)
