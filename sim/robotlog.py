@@ -903,12 +903,6 @@ def read_log(path: str | Path, rate_hz: float, topic: str | None = None,
     return load_log(path, rate_hz, LogOptions(topic=topic, voltage_topic=voltage_topic))
 
 
-def read_bag(path: str | Path, rate_hz: float, topic: str | None = None,
-             voltage_topic: str | None = None) -> RobotLog:
-    """A log from a bag, resampled onto control periods of ``1/rate_hz``."""
-    return load_log(path, rate_hz, LogOptions(topic=topic, voltage_topic=voltage_topic))
-
-
 # --- what a fit can use -----------------------------------------------------------------
 
 

@@ -67,40 +67,34 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
                                 reason="reads /proc")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
-def test_the_workers_end_when_the_map_command_is_killed(sig):
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL", "ctrl-c"])
+def test_the_workers_end_when_the_map_command_is_stopped(how):
     proc, workers = start_map()
     try:
         assert all(alive(w) for w in workers)
-        proc.send_signal(sig)
-        proc.wait(DEADLINE)
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+            assert proc.wait(DEADLINE) == 130
+        else:
+            proc.send_signal(getattr(signal, how))
+            proc.wait(DEADLINE)
         wait_for(lambda: not any(alive(w) for w in workers),
-                 f"workers {workers} outlived the command ({sig.name})")
+                 f"workers {workers} outlived the command ({how})")
     finally:
         for w in workers:
             if alive(w):
                 os.kill(w, signal.SIGKILL)
 
 
-def test_ctrl_c_ends_the_map_command_and_its_workers():
-    proc, workers = start_map()
-    try:
-        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
-        assert proc.wait(DEADLINE) == 130
-        wait_for(lambda: not any(alive(w) for w in workers),
-                 f"workers {workers} outlived Ctrl-C")
-    finally:
-        for w in workers:
-            if alive(w):
-                os.kill(w, signal.SIGKILL)
+def _slow(job: tuple[float, str]) -> float:
+    """Sleep, then leave a mark: a chunk that was let finish leaves its file."""
+    seconds, mark = job
+    time.sleep(seconds)
+    Path(mark).write_text("done")
+    return seconds
 
 
-def _slow(x: float) -> float:
-    time.sleep(x)
-    return x
-
-
-def test_leaving_the_executor_on_an_error_kills_its_workers_at_once():
+def test_leaving_the_executor_on_an_error_kills_its_workers_at_once(tmp_path):
     """An exception inside ``with LocalExecutor()`` does not wait for the chunks under
     way (a 30 s chunk here): the workers are killed."""
     import threading
@@ -114,11 +108,12 @@ def test_leaving_the_executor_on_an_error_kills_its_workers_at_once():
         os.kill(os.getpid(), signal.SIGINT)  # a real signal wakes the waiting main thread
 
     threading.Thread(target=interrupt, daemon=True).start()
-    t0 = time.monotonic()
+    marks = [str(tmp_path / f"chunk{i}") for i in range(3)]
     with pytest.raises(KeyboardInterrupt), ex:
-        ex.map(_slow, [30.0, 30.0, 30.0])
-    assert time.monotonic() - t0 < 30.0  # not a speed bound: it did not wait for a chunk
+        ex.map(_slow, [(30.0, m) for m in marks])
     wait_for(lambda: not any(alive(p) for p in pids), f"workers {pids} still alive")
+    # killed, not waited for: no chunk ran to its end
+    assert not any(Path(m).exists() for m in marks)
 
 
 def test_workers_run_one_numerical_thread():
